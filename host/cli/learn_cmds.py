@@ -196,8 +196,8 @@ def _learn(dev: Any, pose: Any, run: RunDir, meta: dict[str, Any], args: argpars
     rewards = learner.est.to_rewards(int(meta["mechanisms"]), int(meta["behaviours"]))
     console.print(matrices_table(rewards, f"learned rewards ({run.path})"))
     summary = getattr(learner.planner, "summary", None)
-    if callable(summary):
-        console.print(summary())
+    if callable(summary):  # adaptive: why it stopped, the confidence reached, trials used
+        console.print(summary(), soft_wrap=True, highlight=False, markup=False)
     console.print(f"{len(learner.trials)} records, {time.monotonic() - t0:.1f} s wall; "
                   f"rewards: {run.rewards_path}")
     print(run.rewards_path)

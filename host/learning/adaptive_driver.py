@@ -12,7 +12,11 @@ to the robot, the run directory and resume:
   chains to reach a transition it wants are learning trials and reward samples,
   issue #7: "those moves count as trials");
 - the run stops when the policy is confident (``--confidence``, or ``--epsilon``),
-  or when the budget ``--max-trials`` (default 20 rounds' worth) is spent.
+  or when the budget ``--max-trials`` (default 20 rounds' worth) is spent. Either
+  way it reports, per task, the gait it chose and the confidence it reached (below
+  the target when the budget ran out), and the transitions it used against the
+  paper's 20 fixed rounds (issue #7: "It reports the confidence it reached and the
+  trials it used"); rewards.json's ``meta.adaptive`` holds the same.
 """
 
 from __future__ import annotations
@@ -49,9 +53,14 @@ class AdaptivePlanner:
         self.weights = weights or {"x": 1.0, "y": 1.0, "theta": 1.0}
         self.policy = policy if policy is not None else make_policy(
             states, tasks, confidence, epsilon, seed)
+        self.target = confidence
+        self.epsilon = epsilon
         self._fed = 0  # trial records already given to the policy
-        self.confidence: dict[str, float] | None = None
+        self.confidence: dict[str, float] | None = None  # set when the run stops
+        self.best: dict[str, list[str]] = {}
+        self.confident = False  # every task reached the target
         self.stopped_because = ""
+        self.used = {"learn": 0, "move": 0}  # transitions of the run, when it stops
 
     @classmethod
     def from_meta(cls, meta: dict[str, Any]) -> AdaptivePlanner:
@@ -79,26 +88,61 @@ class AdaptivePlanner:
         self._feed(trials)
         if len(learned_slots(trials)) < len(self.warmup.schedule):
             return self.warmup.next(trials, est, current)
-        if self.done(trials) >= self.total:
-            self.confidence = self.policy.confidence()
-            self.stopped_because = f"the budget of {self.total} learning trials is spent"
-            return None
-        if self.policy.done():
-            self.confidence = self.policy.confidence()
-            self.stopped_because = "the gaits are known with the confidence asked"
+        # the policy first: a policy that is confident on the last trial of the budget
+        # is reported as confident, not as out of budget
+        if self.policy.done() or self.done(trials) >= self.total:
+            self._stop(trials)
             return None
         # the policy plans from the robot's state; after a failure that state is unknown,
         # and a repositioning move to the schedule's start state comes first
         src, dst = self.policy.next_transition(current or self.start)
         return Step(src, dst)
 
+    def _stop(self, trials: list[dict[str, Any]]) -> None:
+        """Record why the run stopped, with what confidence and gaits, after how much."""
+        self.confidence = {str(t): float(p) for t, p in self.policy.confidence().items()}
+        best = getattr(self.policy, "best", None)
+        self.best = {str(t): list(g) for t, g in best().items()} if callable(best) else {}
+        self.confident = bool(self.confidence) and all(
+            p >= self.target for p in self.confidence.values())
+        self.used = {"learn": self.done(trials),
+                     "move": sum(1 for t in trials if t.get("kind") == "move")}
+        asked = f"{self.target:g}" + (f", epsilon {self.epsilon:g}"
+                                      if self.epsilon is not None else "")
+        if self.confident:
+            self.stopped_because = f"the gaits are known with the confidence asked ({asked})"
+        elif self.used["learn"] >= self.total:
+            self.stopped_because = (f"the budget of {self.total} learning trials is spent "
+                                    f"before the confidence asked ({asked}) was reached")
+        else:  # the policy ended on its own (its own trial cap) without the confidence
+            self.stopped_because = (f"the policy stopped after {self.used['learn']} learning "
+                                    f"trials without the confidence asked ({asked})")
+
     def rewards_meta(self) -> dict[str, Any]:
-        return {"adaptive": jsonable(self.policy.summary())}
+        out = dict(self.policy.summary())
+        if self.confidence is not None:
+            out.update({"confident": self.confident, "stopped_because": self.stopped_because,
+                        "learning_trials": self.used["learn"],
+                        "repositioning_moves": self.used["move"]})
+        return {"adaptive": jsonable(out)}
 
     def summary(self) -> str:
-        conf = ", ".join(f"{t} {p:.3f}" for t, p in (self.confidence or {}).items())
-        return (f"adaptive learning stopped: {self.stopped_because}"
-                + (f" (confidence: {conf})" if conf else ""))
+        """What the run used and what it knows, for the end of ``manduca learn``."""
+        if self.confidence is None:
+            return "adaptive learning has not stopped"
+        k = len(self.states)
+        fixed = 20 * k * (k - 1)
+        lines = [f"adaptive learning stopped: {self.stopped_because}",
+                 f"  used {self.used['learn']} learning trials and {self.used['move']} "
+                 f"repositioning moves (the paper's 20 fixed rounds: {fixed} learning trials)"]
+        what = ("P(within epsilon of the best)" if self.epsilon is not None
+                else "P(it is the best)")
+        for t, p in self.confidence.items():
+            g = self.best.get(t)
+            gait = "standing still" if g == [] else (" → ".join([*g, g[0]]) if g else "?")
+            below = "" if p >= self.target else f", below the {self.target:g} asked"
+            lines.append(f"  {t}: {gait}; confidence {p:.3f} = {what}{below}")
+        return "\n".join(lines)
 
 
 # ---------------------------------------------------------------------- host.adaptive glue

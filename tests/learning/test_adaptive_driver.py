@@ -1,5 +1,7 @@
 """Wiring of --adaptive to a policy: a scripted stand-in, then host.adaptive's own."""
 
+import json
+
 import pytest
 
 from host.learning.adaptive_driver import AdaptivePlanner
@@ -34,6 +36,9 @@ class Scripted:
 
     def confidence(self):
         return {"translate+x": 0.97 if self.done() else 0.5}
+
+    def best(self):
+        return {"translate+x": ["01", "10", "11"]}
 
     def summary(self):
         return {"confidence": self.confidence()}
@@ -74,6 +79,45 @@ def test_budget_stops_an_unsure_policy(tmp_path):
     run, meta, pose, planner = _run(tmp_path, dev, Scripted(need=1000), budget=20)
     make_learner(dev, pose, run, meta, planner=planner).learn()
     assert planner.done(run.read_trials()) == 20 and "budget" in planner.summary()
+    # it says that it is not sure, how sure it is, and what it used
+    text = planner.summary()
+    assert "before the confidence asked (0.95) was reached" in text
+    assert "translate+x: 01 → 10 → 11 → 01; confidence 0.500" in text
+    assert "below the 0.95 asked" in text
+    assert "used 20 learning trials and 1 repositioning moves" in text  # the move to 00
+    assert "20 fixed rounds: 240 learning trials" in text
+    a = json.loads(run.rewards_path.read_text())["meta"]["adaptive"]
+    assert a["confident"] is False and a["learning_trials"] == 20
+    assert "budget" in a["stopped_because"]
+
+
+def test_confident_on_the_last_trial_of_the_budget_is_reported_as_confident(tmp_path):
+    """Scripted(need=4) is done after 12 warm-up + 8 more samples (see the first test):
+    a budget of exactly that is spent by the same trial that makes it confident."""
+    dev = FakeDevice()
+    policy = Scripted()
+    run, meta, pose, planner = _run(tmp_path, dev, policy, budget=200)
+    make_learner(dev, pose, run, meta, planner=planner).learn()
+    needed = planner.done(run.read_trials())
+    dev2, policy2 = FakeDevice(), Scripted()
+    run2, meta2, pose2, planner2 = _run(tmp_path / "2", dev2, policy2, budget=needed)
+    make_learner(dev2, pose2, run2, meta2, planner=planner2).learn()
+    assert planner2.done(run2.read_trials()) == needed
+    assert planner2.confident and "confidence asked (0.95)" in planner2.summary()
+    assert "below" not in planner2.summary()
+
+
+def test_summary_with_epsilon_says_what_the_confidence_is(tmp_path):
+    dev = FakeDevice()
+    run = RunDir.create("e", tmp_path)
+    pose = FakePose(dev)
+    meta = new_meta(dev, "e", rounds=20, weights={"x": 1, "y": 1, "theta": 1}, settle_s=0.1,
+                    pose=pose, mode="adaptive", extra={"adaptive": {"confidence": 0.9}})
+    planner = AdaptivePlanner(STATES, ["translate+x"], 0.9, 0.5, 200, "00", policy=Scripted())
+    make_learner(dev, pose, run, meta, planner=planner).learn()
+    text = planner.summary()
+    assert "confidence asked (0.9, epsilon 0.5)" in text
+    assert "P(within epsilon of the best)" in text
 
 
 def test_resume_gives_the_policy_every_recorded_sample(tmp_path):
