@@ -48,6 +48,10 @@ TIE_CHECK_MAX_K = 16  # above: no extra solve to look for ties beyond the second
 # K on: measured K = 32 seeds 0-2 6.8/2.3/3.4 s -> 4.9/2.5/3.5 s, K = 64 seeds 0-1
 # 21.4/46.5 s -> 10.2/42.7 s; at K = 16 it was 3-10 % slower, so not there
 RELIABLE_MIN_K = 32
+# with an incumbent from the heuristic, HiGHS's own search heuristics (sub-MIPs, the
+# feasibility jump) mostly cost time at K <= 16
+LEX_OPTIONS = {"mip_heuristic_run_rens": False, "mip_heuristic_run_rins": False,
+               "mip_heuristic_run_feasibility_jump": False}
 
 
 @dataclass
@@ -293,17 +297,22 @@ class CycleModel:
                 added += self.add_cut(S, q)
         return cycles, added
 
-    def solve_mip(self, c: np.ndarray, deadline: float, cutoff: float | None = None):
-        """Branch and bound (HiGHS), pruning below ``cutoff`` (a known circuit's value),
-        then integer separation until one circuit (MTZ rows make that the first time)."""
+    def solve_mip(self, c: np.ndarray, deadline: float, cutoff: float | None = None,
+                  exact: bool = False, options: dict | None = None):
+        """Branch and bound (HiGHS), pruning below ``cutoff`` (a known circuit's value;
+        ``exact``: no relative slack, for integral objectives with a cutoff halfway
+        between two values), then integer separation until one circuit (MTZ rows make
+        that the first time)."""
         while True:
             left = max(deadline - time.perf_counter(), 0.01)
             self.solves += 1
             opts = {"time_limit": left, "mip_rel_gap": 1e-9, "presolve": True}
             if self.k >= RELIABLE_MIN_K:
                 opts["mip_pscost_minreliable"] = 1
+            opts.update(options or {})
             if cutoff is not None:
-                opts["objective_bound"] = -cutoff + 1e-6 * max(1.0, abs(cutoff))
+                opts["objective_bound"] = -cutoff + (0.0 if exact else
+                                                     1e-6 * max(1.0, abs(cutoff)))
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", RuntimeWarning)  # objective_bound: verbatim
                 res = milp(c, integrality=self._integrality(), bounds=self.bounds(),
@@ -421,8 +430,13 @@ def solve_top(problem: Problem, n: int, time_limit: float | None) -> MilpOutcome
     optimal, gap, infeasible = True, 0.0, False
     first_s = None
     model.tie_check = problem.k <= TIE_CHECK_MAX_K
+    first = first_lexicographic(model, deadline) if lexicographic_ok(model) else None
     while True:
-        cyc, ok, g, status = best_cycle(model, deadline)
+        if first is not None:  # no circuit ties with it in cost and key (when proven)
+            (cyc, ok, g, status), first = first, None
+            model.unique = ok
+        else:
+            cyc, ok, g, status = best_cycle(model, deadline)
         if cyc is None:
             infeasible = status == "infeasible" and not found
             if status == "limit":
@@ -500,6 +514,107 @@ def _keep_ties(model: CycleModel, ref: tuple[tuple[int, ...], float],
         return
     floor = 0.0 if lam else value
     model.add_row(-c, floor - 1e-6 * max(1.0, abs(floor)), np.inf)
+
+
+def lexicographic_ok(model: CycleModel) -> bool:
+    """The first circuit can be solved in one lexicographic solve: integral costs, the
+    plain task cost (no rate, no variance row), and K small enough for the full tie
+    search and for the perturbed objective's range (W·cost in doubles, exact)."""
+    p = model.p
+    if not 2 <= model.k <= TIE_CHECK_MAX_K or p.objective.per_second or model.extra:
+        return False
+    return model.integral_costs(model.objective(model.arc_value()), 0.0)
+
+
+def first_lexicographic(model: CycleModel, deadline: float):
+    """The best circuit with the enumeration's full tie-break, from a heuristic incumbent.
+
+    With integral costs the pair (cost, tie key) is one integral objective
+    W·cost - key (W = K³ + K² exceeds every difference of keys). A heuristic circuit H
+    of cost C and the other circuits of cost C it came across (``known``) give the
+    cutoff W·C - key(best known) - 0.5 and no-good rows: one solve then either proves
+    that nothing else reaches (C, key) - the answer is the best known, by the
+    canonical order - or returns the lexicographically best other circuit. That one
+    joins the known circuits (or replaces them, when it costs more), and from then on
+    the least key is proven, so its length, root and (root 0) second state are fixed
+    by bounds while the solve repeats until nothing new is found.
+    Returns (cycle, proven, gap, status) like ``best_cycle``."""
+    from host.gaits.heuristic import best_circuit
+
+    p, k = model.p, model.k
+    hc, _, pool = best_circuit(p.T, p.task.a, p.task.b, deadline=deadline)
+    cost = exact_value(p, hc)
+    known = [cy for cy in pool if abs(exact_value(p, cy) - cost) < 0.5]
+    c = model.objective(model.arc_value())
+    model.separate_lp(c, deadline)
+    model.int_t = True
+    w = float(k ** 3 + k ** 2)
+    obj = w * c + model.tie_key_vector()
+    n_extra = len(model.extra)
+    fixed = (dict(model.lb_fix), dict(model.ub_fix))
+    key_proven = False
+
+    def order(cy):
+        return len(cy), canonical(cy)
+
+    try:
+        while True:
+            best = min(known, key=order)
+            key = tie_key(k, best)
+            del model.extra[n_extra:]
+            model.lb_fix, model.ub_fix = dict(fixed[0]), dict(fixed[1])
+            for cy in known:
+                if tie_key(k, cy) <= key:
+                    model.no_good(cy)
+            if key_proven:
+                _fix_key(model, best)
+            res, cycles = model.solve_mip(obj, deadline, w * cost - key - 0.5, exact=True,
+                                          options=LEX_OPTIONS)
+            if res.x is None:
+                if res.status == 2:
+                    return best, True, 0.0, "ok"
+                return best, False, _lex_gap(res, w, cost), "ok"
+            new = min(cycles, key=lambda cy: (-exact_value(p, cy), order(cy)))
+            v = exact_value(p, new)
+            if res.status != 0 or len(cycles) != 1:  # time limit with a solution
+                if v > cost + 0.5 or (v > cost - 0.5 and order(new) < order(best)):
+                    best, cost = new, v
+                return best, False, _lex_gap(res, w, cost), "ok"
+            if v > cost + 0.5:
+                cost, known = v, [new]
+            else:
+                known.append(new)
+            key_proven = True
+            if len(known) > MAX_TIES:
+                return min(known, key=order), False, 0.0, "ok"
+    finally:
+        del model.extra[n_extra:]
+        model.lb_fix, model.ub_fix = fixed
+
+
+def _fix_key(model: CycleModel, cyc: tuple[int, ...]) -> None:
+    """Bounds and one row: only circuits with cyc's length, root and (root 0) second
+    state stay feasible."""
+    ref = canonical(cyc)
+    r0 = ref[0]
+    model.lb_fix[model.iz + r0] = 1.0
+    for i in range(r0):
+        model.ub_fix[model.iy + i] = 0.0
+        model.ub_fix[model.iz + i] = 0.0
+    if r0 == 0:
+        model.lb_fix[model.arc_index(0, ref[1])] = 1.0
+    length = np.zeros(model.nv)
+    length[: model.na] = 1.0
+    model.add_row(length, len(ref), len(ref))
+
+
+def _lex_gap(res, w: float, cost: float) -> float | None:
+    """Relative gap of the cost from a perturbed solve's dual bound (key < w)."""
+    bound = getattr(res, "mip_dual_bound", None)
+    if bound is None or not math.isfinite(bound):
+        return None
+    ub = math.floor((-bound + w) / w - 1e-9)
+    return _rel_gap(ub, cost) if ub > cost else 0.0
 
 
 def best_cycle(model: CycleModel, deadline: float):

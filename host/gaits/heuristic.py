@@ -1,0 +1,319 @@
+"""A good circuit fast: iterated local search on the exact (nonlinear) task cost.
+
+Used by the MILP as its incumbent (``host.gaits.milp``): a circuit of cost C lets
+HiGHS prune every node whose bound is below C from the start, so the exact solve
+only has to prove that nothing better exists. Nothing here is trusted for
+optimality; the MILP proves (or improves) whatever this returns.
+
+A circuit is a sequence of distinct states, at least two, closed back to its start.
+Its cost is cost(J) = a·J - b·|J| (b >= 0) over the summed rewards J (3 axes). The
+neighbourhood, each move scored exactly for all its candidates at once (numpy):
+
+* insert a state that is not on the circuit between two neighbours;
+* remove a state (the circuit keeps at least two);
+* replace a state by one that is not on the circuit;
+* Or-opt: move a run of 1-3 consecutive states elsewhere, in either direction;
+* 2-opt: reverse a run of the circuit (the asymmetric version: its arcs flip).
+
+Starts: max-weight cycle covers (``linear_sum_assignment``) of the linearised costs
+a·T - (lam·b)·T for a grid of multipliers |lam_L| <= 1 (|J_L| = max of lam·J_L),
+patched into one circuit; and random permutations. Best improvement until a local
+optimum, then a kick (a random run reversed, a few states dropped or a double
+bridge) and local search again. Every circuit of the best cost seen is kept, and
+the first by the optimiser's tie-break (fewer states, then the canonical order) is
+the answer. The random generator is seeded: the same input gives the same circuit.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from host.gaits.circuits import canonical
+
+IMPROVE_TOL = 1e-9
+
+
+def circuit_cost(T: np.ndarray, a: np.ndarray, b: np.ndarray, cycle) -> float:  # noqa: N803
+    c = np.asarray(cycle, dtype=int)
+    J = T[:, c, np.roll(c, -1)].sum(axis=1)
+    return float(a @ J - b @ np.abs(J))
+
+
+class _Search:
+    def __init__(self, T: np.ndarray, a: np.ndarray, b: np.ndarray):  # noqa: N803
+        self.T = T
+        self.a = a
+        self.b = b
+        self.k = T.shape[1]
+
+        self.terms = [(n, float(a[n]), float(b[n])) for n in range(len(a)) if a[n] or b[n]]
+
+    def cost(self, J: np.ndarray) -> np.ndarray:  # noqa: N803
+        """Cost of sums J, shape (axes, ...) -> (...)."""
+        v = np.zeros(J.shape[1:])
+        for n, wa, wb in self.terms:
+            if wa:
+                v = v + wa * J[n]
+            if wb:
+                v = v - wb * np.abs(J[n])
+        return v
+
+    def outside(self, c: np.ndarray) -> np.ndarray:
+        on = np.zeros(self.k, dtype=bool)
+        on[c] = True
+        return np.flatnonzero(~on)
+
+    def sums(self, c: np.ndarray) -> np.ndarray:
+        return self.T[:, c, np.roll(c, -1)].sum(axis=1)
+
+    def moves(self, c: np.ndarray, J: np.ndarray):  # noqa: N803
+        """Every move of the neighbourhood as (gain array, builder): builder(index) is
+        the circuit after the move with that index into the gain array."""
+        base = float(self.cost(J))
+        for move in (self._insert, self._remove, self._replace, self._oropt, self._two_opt):
+            yield from move(c, J, base)
+
+    def best_move(self, c: np.ndarray, J: np.ndarray):  # noqa: N803
+        best_gain, best = IMPROVE_TOL, None
+        for gain, build in self.moves(c, J):
+            idx = np.unravel_index(int(np.argmax(gain)), gain.shape)
+            if gain[idx] > best_gain:
+                best_gain, best = float(gain[idx]), (build, idx)
+        return best_gain, None if best is None else best[0](best[1])
+
+    def _gain(self, dJ: np.ndarray, J: np.ndarray, base: float) -> np.ndarray:  # noqa: N803
+        return self.cost(J.reshape((len(J),) + (1,) * (dJ.ndim - 1)) + dJ) - base
+
+    def _insert(self, c, J, base):  # noqa: N803
+        T = self.T
+        out = self.outside(c)
+        if not len(out):
+            return
+        nx = np.roll(c, -1)
+        dJ = (T[:, c[:, None], out[None, :]] + T[:, out[None, :], nx[:, None]]
+              - T[:, c, nx][:, :, None])
+        yield self._gain(dJ, J, base), lambda idx: np.insert(c, idx[0] + 1, out[idx[1]])
+
+    def _remove(self, c, J, base):  # noqa: N803
+        if len(c) <= 2:
+            return
+        T = self.T
+        pv, nx = np.roll(c, 1), np.roll(c, -1)
+        dJ = T[:, pv, nx] - T[:, pv, c] - T[:, c, nx]
+        yield self._gain(dJ, J, base), lambda idx: np.delete(c, idx[0])
+
+    def _replace(self, c, J, base):  # noqa: N803
+        T = self.T
+        out = self.outside(c)
+        if not len(out):
+            return
+        pv, nx = np.roll(c, 1), np.roll(c, -1)
+        dJ = (T[:, pv[:, None], out[None, :]] + T[:, out[None, :], nx[:, None]]
+              - (T[:, pv, c] + T[:, c, nx])[:, :, None])
+
+        def build(idx):
+            new = c.copy()
+            new[idx[0]] = out[idx[1]]
+            return new
+
+        yield self._gain(dJ, J, base), build
+
+    def _oropt(self, c, J, base):  # noqa: N803
+        n = len(c)
+        T = self.T
+        for s in (1, 2, 3):
+            if n < s + 2:
+                break
+            d = np.concatenate([c, c, c])
+            i = np.arange(n) + n  # run d[i .. i+s-1], rest of the circuit d[i+s .. i+n-1]
+            first, last = d[i], d[i + s - 1]
+            pv, nx = d[i - 1], d[i + s]
+            # insert between rest positions q, q+1 (q = i+s .. i+n-2), i.e. not at the gap
+            q = i[:, None] + s + np.arange(n - s - 1)[None, :]
+            u, w = d[q], d[q + 1]
+            close = T[:, pv, nx] - T[:, pv, first] - T[:, last, nx]
+            keep = close[:, :, None] - T[:, u, w]
+            dJ = keep + T[:, u, first[:, None]] + T[:, last[:, None], w]
+            yield self._gain(dJ, J, base), self._or_builder(d, i, n, s, False)
+            if s > 1:  # the run reversed: its inner arcs flip
+                fwd = sum(T[:, d[i + t], d[i + t + 1]] for t in range(s - 1))
+                bwd = sum(T[:, d[i + t + 1], d[i + t]] for t in range(s - 1))
+                dJ = (keep + T[:, u, last[:, None]] + T[:, first[:, None], w]
+                      + (bwd - fwd)[:, :, None])
+                yield self._gain(dJ, J, base), self._or_builder(d, i, n, s, True)
+
+    @staticmethod
+    def _or_builder(d, i, n, s, rev):
+        def build(idx):
+            p, qq = idx
+            run = d[i[p]: i[p] + s]
+            rest = d[i[p] + s: i[p] + n]
+            cut = qq + 1  # insert after rest[qq]
+            return np.concatenate([rest[:cut], run[::-1] if rev else run, rest[cut:]])
+        return build
+
+    def _two_opt(self, c, J, base):  # noqa: N803
+        n = len(c)
+        if n < 3:
+            return
+        T = self.T
+        d = np.concatenate([c, c])
+        zero = np.zeros((len(T), 1))
+        F = np.concatenate([zero, np.cumsum(T[:, d[:-1], d[1:]], axis=1)], axis=1)
+        B = np.concatenate([zero, np.cumsum(T[:, d[1:], d[:-1]], axis=1)], axis=1)
+        i = np.arange(1, n + 1)[:, None]  # reverse d[i .. j], j = i+1 .. i+n-2
+        j = i + np.arange(1, n - 1)[None, :]
+        old = T[:, d[i - 1], d[i]] + (F[:, j] - F[:, i]) + T[:, d[j], d[j + 1]]
+        new = T[:, d[i - 1], d[j]] + (B[:, j] - B[:, i]) + T[:, d[i], d[j + 1]]
+
+        def build(idx):
+            ii, jj = int(i[idx[0], 0]), int(j[idx])
+            seq = d[ii - 1: ii - 1 + n]  # starts at d[i-1], the run is seq[1 .. jj-ii+1]
+            return np.concatenate([seq[:1], seq[1: jj - ii + 2][::-1], seq[jj - ii + 2:]])
+
+        yield self._gain(new - old, J, base), build
+
+    def local_search(self, c: np.ndarray, max_moves: int) -> np.ndarray:
+        J = self.sums(c)
+        for _ in range(max_moves):
+            gain, new = self.best_move(c, J)
+            if new is None:
+                break
+            c = new
+            J = self.sums(c)
+        return c
+
+    def kick(self, c: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        n = len(c)
+        kind = int(rng.integers(3))
+        if kind == 0 and n >= 8:  # double bridge
+            p = np.sort(rng.choice(np.arange(1, n), size=3, replace=False))
+            return np.concatenate([c[:p[0]], c[p[2]:], c[p[1]:p[2]], c[p[0]:p[1]]])
+        if kind == 1 and n >= 4:  # drop a few states
+            drop = rng.choice(n, size=min(n - 2, int(rng.integers(1, 4))), replace=False)
+            return np.delete(c, drop)
+        if n >= 3:  # reverse a random run
+            i, j = np.sort(rng.choice(n, size=2, replace=False))
+            out = c.copy()
+            out[i: j + 1] = out[i: j + 1][::-1]
+            return out
+        return c
+
+
+def _patch(w: np.ndarray, succ: np.ndarray) -> np.ndarray:
+    """One circuit from a cycle cover (succ[i] = i: state i left out) by Karp patching:
+    merge the two cycles whose exchange of one arc each loses the least weight."""
+    k = len(succ)
+    seen = np.zeros(k, dtype=bool)
+    cycles = []
+    for s in range(k):
+        if seen[s] or succ[s] == s:
+            continue
+        cyc, u = [], s
+        while not seen[u]:
+            seen[u] = True
+            cyc.append(u)
+            u = int(succ[u])
+        cycles.append(np.array(cyc))
+    if not cycles:
+        return np.array([], dtype=int)
+    while len(cycles) > 1:
+        best = None
+        for x in range(len(cycles)):
+            for y in range(x + 1, len(cycles)):
+                a, b = cycles[x], cycles[y]
+                an, bn = np.roll(a, -1), np.roll(b, -1)
+                # drop a->an and b->bn, add a->bn and b->an
+                d = (w[a[:, None], bn[None, :]] + w[b[None, :], an[:, None]]
+                     - w[a, an][:, None] - w[b, bn][None, :])
+                p, q = np.unravel_index(int(np.argmax(d)), d.shape)
+                if best is None or d[p, q] > best[0]:
+                    best = (d[p, q], x, y, p, q)
+        _, x, y, p, q = best
+        a, b = cycles[x], cycles[y]
+        merged = np.concatenate([a[: p + 1], np.roll(b, -(q + 1)), a[p + 1:]])
+        cycles = [c for n, c in enumerate(cycles) if n not in (x, y)] + [merged]
+    return cycles[0]
+
+
+def _assignment_starts(T: np.ndarray, a: np.ndarray, b: np.ndarray, grid: int):  # noqa: N803
+    """Circuits from max-weight cycle covers of linear weights a·T - (lam*b)·T, lam on a
+    grid in [-1, 1] per penalised axis (|J_L| = max over |lam| <= 1 of lam·J_L)."""
+    from scipy.optimize import linear_sum_assignment
+
+    pen = [n for n in range(len(b)) if b[n] > 0]
+    lams = np.linspace(-1.0, 1.0, grid)
+    out = []
+    for combo in np.array(np.meshgrid(*([lams] * len(pen)))).reshape(len(pen), -1).T \
+            if pen else [np.zeros(0)]:
+        coef = a.copy()
+        for n, lam in zip(pen, combo, strict=True):
+            coef[n] -= lam * b[n]
+        w = np.tensordot(coef, T, 1)
+        np.fill_diagonal(w, 0.0)  # a self-loop leaves the state out
+        _, succ = linear_sum_assignment(w, maximize=True)
+        c = _patch(w, succ)
+        if len(c) >= 2:
+            out.append(c)
+    return out
+
+
+def best_circuit(T: np.ndarray, a, b, seed: int = 0, rounds: int = 40,  # noqa: N803
+                 starts: int = 2, grid: int = 5,
+                 deadline: float | None = None) -> tuple[tuple[int, ...], float, list]:
+    """A good circuit (canonical rotation), its cost a·J - b·|J|, and every other
+    circuit of that cost the search came across (canonical, best first by the tie-break).
+
+    ``T``: (3, K, K) rewards (diagonal ignored). Starts: the best circuit patched from
+    max-weight cycle covers of the linearised costs (``grid`` multipliers per penalised
+    axis), then ``starts - 1`` random permutations; each start gets ``rounds`` kicks.
+    Past ``deadline`` (``time.perf_counter``) no more kicks or starts."""
+    T = np.asarray(T, dtype=float)
+    k = T.shape[1]
+    if k < 2:
+        raise ValueError("a circuit needs at least two states")
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    s = _Search(T, a, b)
+    rng = np.random.default_rng(seed)
+    max_moves = 8 * k
+    best_v = -np.inf
+    pool: set[tuple[int, ...]] = set()
+
+    def seen(c: np.ndarray) -> float:
+        nonlocal best_v
+        v = circuit_cost(T, a, b, c)
+        tol = IMPROVE_TOL * max(1.0, abs(best_v)) if np.isfinite(best_v) else 0.0
+        if v > best_v + tol:
+            best_v = v
+            pool.clear()
+        if v >= best_v - tol:
+            pool.add(canonical(c))
+        return v
+
+    cands = [s.local_search(c, max_moves) for c in _assignment_starts(T, a, b, grid)]
+    if not cands:  # every cycle cover was all self-loops
+        cands = [s.local_search(rng.permutation(k), max_moves)]
+    for c in cands:
+        seen(c)
+    cands.sort(key=lambda c: -circuit_cost(T, a, b, c))
+    for start in range(starts):
+        if deadline is not None and time.perf_counter() > deadline:
+            break
+        c = cands[start] if start < min(len(cands), starts - 1) else \
+            s.local_search(rng.permutation(k), max_moves)
+        cur_v = seen(c)
+        for _ in range(rounds):
+            if deadline is not None and time.perf_counter() > deadline:
+                break
+            cand = s.local_search(s.kick(c, rng), max_moves)
+            v = seen(cand)
+            if v >= cur_v - IMPROVE_TOL * max(1.0, abs(cur_v)):
+                c, cur_v = cand, v  # equal costs too: drift along a plateau
+    ranked = sorted(pool, key=lambda c: (len(c), c))
+    return ranked[0], float(best_v), ranked
+
+
+__all__ = ["best_circuit", "circuit_cost"]

@@ -1,0 +1,70 @@
+"""The MILP's incumbent heuristic: every move is scored exactly, every answer is a
+valid circuit of the cost it claims, and it never beats the true optimum."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from host.gaits import TASKS
+from host.gaits.circuits import canonical, circuits
+from host.gaits.heuristic import _Search, best_circuit, circuit_cost
+
+TASK_LIST = sorted(TASKS)
+
+
+@st.composite
+def instances(draw, kmax=9):
+    k = draw(st.integers(2, kmax))
+    seed = draw(st.integers(0, 2**31))
+    rng = np.random.default_rng(seed)
+    if draw(st.booleans()):
+        T = rng.integers(-3, 4, size=(3, k, k)).astype(float)
+    else:
+        T = rng.uniform(-5, 5, size=(3, k, k))
+    T *= 1 - np.eye(k)
+    task = TASKS[draw(st.sampled_from(TASK_LIST))]
+    return T, np.array(task.a, dtype=float), np.array(task.b, dtype=float), rng
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(instances())
+def test_every_move_is_scored_exactly_and_keeps_a_circuit(inst) -> None:
+    T, a, b, rng = inst
+    k = T.shape[1]
+    s = _Search(T, a, b)
+    c = rng.permutation(k)[: int(rng.integers(2, k + 1))]
+    base = circuit_cost(T, a, b, c)
+    for gain, build in s.moves(c, s.sums(c)):
+        for idx in np.ndindex(gain.shape):
+            new = build(idx)
+            assert len(new) >= 2 and len(set(new.tolist())) == len(new)
+            assert set(new.tolist()) <= set(range(k))
+            assert abs(circuit_cost(T, a, b, new) - base - gain[idx]) < 1e-9
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(instances(kmax=7))
+def test_answer_is_a_valid_circuit_no_better_than_the_optimum(inst) -> None:
+    T, a, b, _ = inst
+    k = T.shape[1]
+    best, cost, pool = best_circuit(T, a, b, rounds=5)
+    assert best == canonical(best) and len(best) >= 2 and len(set(best)) == len(best)
+    assert all(0 <= s < k for s in best)
+    assert abs(circuit_cost(T, a, b, best) - cost) < 1e-9
+    assert pool[0] == best and len(set(pool)) == len(pool)
+    assert all(abs(circuit_cost(T, a, b, c) - cost) < 1e-9 for c in pool)
+    assert all((len(best), best) <= (len(c), c) for c in pool)
+    opt = max(circuit_cost(T, a, b, c) for c in circuits(k).cycles if len(c) > 1)
+    assert cost <= opt + 1e-9
+
+
+def test_same_input_same_answer_and_a_deadline_stops_it() -> None:
+    rng = np.random.default_rng(3)
+    T = rng.integers(-10, 11, size=(3, 16, 16)).astype(float) * (1 - np.eye(16))
+    t = TASKS["translate+x"]
+    first = best_circuit(T, t.a, t.b)
+    assert best_circuit(T, t.a, t.b) == first
+    quick, cost, _ = best_circuit(T, t.a, t.b, deadline=0.0)  # cycle-cover starts only
+    assert len(set(quick)) == len(quick) >= 2 and cost <= first[1] + 1e-9

@@ -1,0 +1,89 @@
+"""The MILP's one-solve lexicographic path (K <= 16, integral costs): a heuristic
+incumbent, then (cost, tie key) as one objective. It must give enumeration's answer
+whatever the incumbent, and keep the time-limit semantics."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from host.gaits import TASKS, milp, optimize
+from host.gaits import heuristic as heur
+from host.gaits.objective import Objective, build_problem
+from host.rewards import Rewards
+from host.states import all_states
+from host.synthetic import random_rewards
+
+WEIGHTS = ["x=2,y=-1,theta=-1", "-y=1,x=-2", "theta=3,x=-1,y=-1"]
+
+
+def rewards_from(seed: int, m: int, lo: int, hi: int, integer: bool = True) -> Rewards:
+    rng = np.random.default_rng(seed)
+    k = 2**m
+    off = 1 - np.eye(k)
+    draw = (lambda: rng.integers(lo, hi + 1, size=(k, k)).astype(float)) if integer else \
+        (lambda: rng.uniform(lo, hi, size=(k, k)))
+    T = {a: draw() * off for a in ("Tx", "Ty", "Ttheta")}
+    return Rewards(m, 2, all_states(m, 2), T)
+
+
+def agree(r: Rewards, top: int, **kw) -> None:
+    e = optimize(r, top=top, method="enumerate", **kw)
+    m = optimize(r, top=top, method="milp", **kw)
+    assert m.optimal
+    assert [g.states for g in m.ranked] == [g.states for g in e.ranked], kw
+    assert np.allclose([g.cost for g in m.ranked], [g.cost for g in e.ranked])
+
+
+def worst_two_cycle(T, a, b, **_):
+    """A deliberately poor incumbent: the worst two-state circuit."""
+    k = T.shape[1]
+    pairs = [(i, j) for i in range(k) for j in range(i + 1, k)]
+    c = min(pairs, key=lambda p: heur.circuit_cost(T, np.array(a, float), np.array(b, float), p))
+    return c, heur.circuit_cost(T, np.array(a, float), np.array(b, float), c), [c]
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([1, 2]))
+def test_a_poor_incumbent_still_gives_enumerations_answer(seed: int, m: int, lo: int) -> None:
+    r = rewards_from(seed, m, -lo, lo)  # a small range: many ties
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(heur, "best_circuit", worst_two_cycle)
+        for task in ("translate+x", "rotate+", "translate+y"):
+            agree(r, 1, task=task)
+        agree(r, 3, task="translate-x")
+        agree(r, 2, weights=WEIGHTS[seed % len(WEIGHTS)])
+
+
+@settings(max_examples=5, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6))
+def test_many_ties_custom_weights_and_non_integral_data(seed: int) -> None:
+    r = rewards_from(seed, 3, -1, 1)
+    for task in TASKS:
+        agree(r, 1, task=task)
+    agree(r, 2, weights=WEIGHTS[seed % len(WEIGHTS)])
+    agree(r, 2, weights="x=0.5,y=-0.25")  # non-integral weights: the two-phase path
+    agree(rewards_from(seed, 3, -4, 4, integer=False), 2, task="rotate-")
+
+
+def test_which_problems_take_the_lexicographic_path() -> None:
+    def ok(r, **kw):
+        return milp.lexicographic_ok(milp.CycleModel(build_problem(r, Objective(**kw)),
+                                                     mtz=True))
+
+    task = TASKS["translate+x"]
+    assert ok(random_rewards(4, 2, seed=0), task=task)
+    assert not ok(random_rewards(5, 2, seed=0), task=task)  # K = 32: above the tie search
+    assert not ok(random_rewards(3, 2, seed=0, integer=False), task=task)
+    assert not ok(random_rewards(3, 2, seed=0, with_durations=True), task=task,
+                  per_second=True)
+
+
+def test_time_limit_reports_the_incumbent_and_not_optimal() -> None:
+    res = optimize(random_rewards(4, 2, seed=3), "translate+x", top=1, method="milp",
+                   time_limit=0.05)
+    assert res.optimal is False and res.method == "milp"
+    assert len(res.best.states) >= 2  # the heuristic's circuit, never nothing
+    assert res.gap is None or res.gap >= 0.0
