@@ -23,6 +23,7 @@ from host.learning.runner import RunPaused
 from host.learning.session import check_same_robot, make_learner, new_meta
 
 DEFAULT_TASKS = "translate+x,rotate+,rotate-"
+DEFAULT_CONFIDENCE = 0.95
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -60,7 +61,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--adaptive", action="store_true",
                    help="after one Euler round, run only the transitions that decide the best "
                    "gaits, until --confidence (issue #7)")
-    p.add_argument("--confidence", type=float, default=0.95, help="with --adaptive (0.95)")
+    p.add_argument("--confidence", type=float, default=None,
+                   help="with --adaptive: stop when P(the chosen gaits are the best) reaches "
+                   f"this ({DEFAULT_CONFIDENCE})")
     p.add_argument("--epsilon", type=float, default=None,
                    help="with --adaptive: stop when the chosen gait is within E of the best")
     p.add_argument("--tasks", default=DEFAULT_TASKS, help=f"with --adaptive ({DEFAULT_TASKS})")
@@ -90,13 +93,23 @@ def _check_args(args: argparse.Namespace) -> None:
             raise UsageError("--max-trials must be at least 1", "e.g. --max-trials 200")
     if args.retries < 0:
         raise UsageError("--retries cannot be negative", "use --retries 2")
-    if not 0.5 <= args.confidence < 1:
+    if args.confidence is not None and not 0.5 <= args.confidence < 1:
         raise UsageError(f"--confidence {args.confidence}: give a probability in [0.5, 1)",
                          "e.g. --confidence 0.95")
-    if not args.adaptive and (args.epsilon is not None or args.tasks != DEFAULT_TASKS
-                              or args.max_trials is not None):
-        raise UsageError("--epsilon, --tasks and --max-trials go with --adaptive",
-                         "add --adaptive, or drop them")
+    if args.epsilon is not None and not (args.epsilon >= 0 and math.isfinite(args.epsilon)):
+        raise UsageError(f"--epsilon {args.epsilon}: give a cost margin >= 0",
+                         "e.g. --epsilon 1 (reward units per gait cycle)")
+    adaptive_only = [f for f, given in (("--confidence", args.confidence is not None),
+                                        ("--epsilon", args.epsilon is not None),
+                                        ("--tasks", args.tasks != DEFAULT_TASKS),
+                                        ("--max-trials", args.max_trials is not None)) if given]
+    if args.resume and (args.adaptive or adaptive_only):
+        raise UsageError("--resume continues a run with its own mode and adaptive settings "
+                         "(meta.json)", "drop --adaptive/--confidence/--epsilon/--tasks/"
+                         "--max-trials, or start a new run with --name")
+    if not args.adaptive and adaptive_only:
+        raise UsageError(f"{', '.join(adaptive_only)} go with --adaptive "
+                         "(without it the run is 20 fixed rounds)", "add --adaptive, or drop them")
     if args.resume and (args.weights or args.rounds or args.settle is not None):
         raise UsageError("--resume continues a run with its own rounds, settle and weights",
                          "drop --rounds/--settle/--weights, or start a new run with --name")
@@ -155,7 +168,8 @@ def run_learn(args: argparse.Namespace) -> int:
 
 
 def _adaptive_meta(args: argparse.Namespace) -> dict[str, Any]:
-    return {"confidence": args.confidence, "epsilon": args.epsilon,
+    conf = DEFAULT_CONFIDENCE if args.confidence is None else args.confidence
+    return {"confidence": conf, "epsilon": args.epsilon,
             "tasks": [t.strip() for t in args.tasks.split(",") if t.strip()],
             "max_trials": args.max_trials}
 

@@ -134,7 +134,8 @@ class AdaptivePlanner:
         fixed = 20 * k * (k - 1)
         lines = [f"adaptive learning stopped: {self.stopped_because}",
                  f"  used {self.used['learn']} learning trials and {self.used['move']} "
-                 f"repositioning moves (the paper's 20 fixed rounds: {fixed} learning trials)"]
+                 f"repositioning move{'' if self.used['move'] == 1 else 's'} "
+                 f"(the paper's 20 fixed rounds: {fixed} learning trials)"]
         what = ("P(within epsilon of the best)" if self.epsilon is not None
                 else "P(it is the best)")
         for t, p in self.confidence.items():

@@ -84,7 +84,7 @@ def test_budget_stops_an_unsure_policy(tmp_path):
     assert "before the confidence asked (0.95) was reached" in text
     assert "translate+x: 01 → 10 → 11 → 01; confidence 0.500" in text
     assert "below the 0.95 asked" in text
-    assert "used 20 learning trials and 1 repositioning moves" in text  # the move to 00
+    assert "used 20 learning trials and 1 repositioning move " in text  # the move to 00
     assert "20 fixed rounds: 240 learning trials" in text
     a = json.loads(run.rewards_path.read_text())["meta"]["adaptive"]
     assert a["confident"] is False and a["learning_trials"] == 20
