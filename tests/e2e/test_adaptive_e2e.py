@@ -8,7 +8,7 @@ probability that the fixed run's best gait is the best (every circuit and standi
 scored on 4000 draws of the mean matrices, N(mean, std^2 / n)); a decided gait has it
 >= 0.99, a near-tie below 0.5.
 
-What 20 fixed rounds decide on this emulator (measured 22:2x UTC, seed 1, table; best,
+What 20 fixed rounds decide on this emulator (measured 22:20-22:40 UTC, seed 1, table; best,
 runner-up, P(best)):
 
 - i-shape: translate+x 01,10,11 7.46 / 6.93, 1.000; translate-x 01,11,10 7.42 / 7.33,
@@ -35,10 +35,15 @@ the robot near one spot (+0.2 mm per round on i-shape) with one fixed predecesso
 transition, so their std is small (0.01-0.3 mm); the adaptive order inches the robot
 over the floor and mixes predecessors: on i-shape 00->11 then comes out at -7.9 or +7.6
 mm, 00->10 at -0.2 or +4.2 mm, and the policy's pooled noise std is ~2 mm instead of 0.4.
-Measured on i-shape, --tasks translate+x: --confidence 0.95 spent the 240 trials in 4 of 4
-runs (reached 0.64-0.86); --epsilon 0.5 in 3 of 4 (one stop at 200 trials); --epsilon 1
-stopped at 68-236 learning trials in 15 of 16 runs (one spent the budget at 0.91);
---epsilon 2 at 48-76 in 6 of 6. The chosen gait was 01,10,11 in every run.
+(The per-transition model itself is only approximate here: run as gaits, 20 cycles each
+with `manduca gait`, i-shape does 7.91 mm per cycle with 01,10,11, 7.25 with 00,10,11,01
+and 1.37 with 00,01,10,11, where the fixed run's rewards predict 7.60, 6.74 and 6.97; the
+decided gait is still the one that moves furthest.)
+Measured on i-shape, --tasks translate+x (learning trials): --confidence 0.95 spent the
+240 in 2 of 2 runs (reached 0.64, 0.79; 0.9 and 0.8 spent it too); --epsilon 0.5 in 3 of 4
+(one stop at 200); --epsilon 1 stopped at 68-236 in 17 of 18 runs (one spent the budget
+at 0.91); --epsilon 1.5 at 84-148 in 8 of 8; --epsilon 2 at 48-76 in 6 of 6. The chosen
+gait was 01,10,11 in every run.
 
 What is asserted, and why it is honest:
 
@@ -53,9 +58,9 @@ What is asserted, and why it is honest:
   (measured: 16 learning trials, confidence 1.000/0.995/0.996) with the same answer.
 - midline-s, rotate+ and rotate- (the near-tie of the demo): the fixed run's own P(best)
   for rotate- is checked to be a near-tie; at --confidence 0.95 the adaptive learner must
-  not claim it (measured: budget spent, rotate+ 0.80-0.87, rotate- 0.54-0.76, both
+  not claim it (measured: budget spent, rotate+ 0.80-0.89, rotate- 0.54-0.79, both
   "standing still", said "below the 0.95 asked"); with --epsilon 1 it stops early
-  (measured 48-56 learning trials) and the gaits it names are checked to be within
+  (measured 44-56 learning trials) and the gaits it names are checked to be within
   epsilon of the fixed run's best on the fixed run's own estimates. (Epsilon 1 is a weak
   claim here, every midline-s rotation gait is within 0.1 of standing still; --epsilon
   0.1 spends the budget, measured 0.974 / 0.917.)
