@@ -6,7 +6,10 @@ The check is about gaits that 20 fixed rounds actually decide: each test first c
 from the fixed run's own rewards.json (mean, std, n per transition), the posterior
 probability that the fixed run's best gait is the best (every circuit and standing still
 scored on 4000 draws of the mean matrices, N(mean, std^2 / n)); a decided gait has it
->= 0.99, a near-tie below 0.5.
+>= 0.99, an undecided one (a near-tie) below 0.9. These are seed 1's floor: on seed 3,
+20 fixed rounds do not decide i-shape translate+x (01,10,11 7.50 / 7.39, P 0.87), and on
+seeds 2 and 3 they pick standing still for midline-s rotate- (P 0.75, 0.66), still a
+near-tie; the premise checks say so if the setup changes.
 
 What 20 fixed rounds decide on this emulator (measured 22:20-22:40 UTC, seed 1, table; best,
 runner-up, P(best)):
@@ -192,7 +195,7 @@ def test_adaptive_does_not_claim_a_near_tie(fast_emulator, tmp_path):
     fixed, _ = _learn(url, tmp_path, "fixed", "--rounds", "20")
     rf, gf = _rewards(fixed), _gaits(fixed, tasks)
     p = _p_best(rf, "rotate-", gf["rotate-"])
-    assert p < 0.5, (f"rotate- on midline-s is no longer a near-tie ({gf['rotate-']}, "
+    assert p < 0.9, (f"rotate- on midline-s is no longer a near-tie ({gf['rotate-']}, "
                      f"P(best) {p:.3f}): re-measure the setup of this test")
     n_fixed = _transitions(fixed)
 
