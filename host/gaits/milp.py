@@ -15,10 +15,30 @@ Model (maximise; self-loops are standing still and are left out):
   before branching, and from integer solutions (their extra cycles) after it,
   until the solution is one circuit; the cuts found are kept for later solves
   (--top N no-good cuts, the tie check, Dinkelbach iterations);
+* rooted MTZ order rows as well (u_j >= u_i + 1 - K(1 - x_ij) - K z_j), so that HiGHS's
+  integer solutions are single circuits and no solve has to be repeated;
 * with integral costs, two phases: the best cost (t integral too, so HiGHS prunes by
   whole units), then the least tie key (fewer transitions, first state, second state)
   among the circuits of that cost; for K <= 16 a tie search settles the rest of the
-  canonical order.
+  canonical order;
+* for K <= 16 with integral costs the first circuit comes instead from one
+  lexicographic solve, W·cost - tie key with W > every key difference, cut off at a
+  heuristic circuit (``host.gaits.heuristic``: cycle covers of linearised costs, then
+  iterated local search), the other circuits of that cost it came across as no-goods:
+  it proves the incumbent (cost, key and canonical order) or returns the better
+  circuit, and is repeated (length, root and second state then fixed) only while
+  ties turn up.
+
+Measured and left out (random [-10, 10], translate+x): the four sign patterns of
+|J_y|, |J_θ| as separate models (each pattern's LP bound equals the single model's, so
+none is skipped; K = 16 seeds 0-3: the four proofs took 1.6-2.8 s, one model 0.3-0.7 s);
+at K = 32 (seeds 0-7, the flow here took 4.9/2.5/3.3/3.7/8.5/3.9/24/21 s): phase
+one without MTZ rows (lazy cuts, subtours joined into incumbents, MTZ back after two
+solves) 10.1/1.3/1.7/1.2/11.6/7.6/6.2/4.0 s, since seed 0 has many subtour solutions
+at the optimum; the heuristic's circuit as a phase-one cutoff (seeds 0-3
+9.6/1.2/2.4/1.6 s); the lexicographic solve (its band (C, C+1) is not pruned:
+21/2.7/16/5.0 s). HiGHS's branch and bound at K = 32 is chaotic: small changes move
+single seeds by 2-5x either way.
 
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
@@ -48,8 +68,10 @@ TIE_CHECK_MAX_K = 16  # above: no extra solve to look for ties beyond the second
 # K on: measured K = 32 seeds 0-2 6.8/2.3/3.4 s -> 4.9/2.5/3.5 s, K = 64 seeds 0-1
 # 21.4/46.5 s -> 10.2/42.7 s; at K = 16 it was 3-10 % slower, so not there
 RELIABLE_MIN_K = 32
-# with an incumbent from the heuristic, HiGHS's own search heuristics (sub-MIPs, the
-# feasibility jump) mostly cost time at K <= 16
+# HiGHS's own search heuristics (sub-MIPs, the feasibility jump) mostly cost time when
+# a cutoff is known: in the lexicographic solve (K <= 16), phase two and the tie search
+# (K = 32 seeds 0-3 phase two 0.44/0.08/1.08/0.50 s -> 0.18/0.07/0.78/0.24 s); phase one
+# needs them (K = 32 seed 0 without: 4.4 -> 18.7 s)
 LEX_OPTIONS = {"mip_heuristic_run_rens": False, "mip_heuristic_run_rins": False,
                "mip_heuristic_run_feasibility_jump": False}
 
@@ -641,7 +663,8 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
     model.separate_lp(c, deadline)
     two_phase = model.integral_costs(c, lam)
     model.int_t = two_phase
-    res, cycles = model.solve_mip(c, deadline, model.cutoff)
+    res, cycles = model.solve_mip(c, deadline, model.cutoff,
+                                  options=LEX_OPTIONS if model.tie_mode else None)
     if res.x is None:
         return (None, True, 0.0, "infeasible") if res.status == 2 else \
             (None, False, None, "limit")
@@ -673,7 +696,8 @@ def _least_key(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...], deadline:
         n_extra = 2
     try:
         res, cycles = model.solve_mip(model.tie_key_vector(), deadline,
-                                      -(key + (0.5 if model.tie_check else -0.5)))
+                                      -(key + (0.5 if model.tie_check else -0.5)),
+                                      options=LEX_OPTIONS)
     finally:
         del model.extra[-n_extra:]
     if res.x is None:  # nothing else with a key as small: cyc it is

@@ -68,3 +68,4 @@ def test_same_input_same_answer_and_a_deadline_stops_it() -> None:
     assert best_circuit(T, t.a, t.b) == first
     quick, cost, _ = best_circuit(T, t.a, t.b, deadline=0.0)  # cycle-cover starts only
     assert len(set(quick)) == len(quick) >= 2 and cost <= first[1] + 1e-9
+
