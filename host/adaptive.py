@@ -29,35 +29,44 @@ How it decides:
    (the paper's) cost per sample, standing still included at cost 0; the
    confidence of a task is the fraction of samples in which the posterior-mean
    best gait is the best (or, with ``epsilon``, within epsilon of the best).
-4. Next trial: top-two Thompson sampling. The leader is the posterior-mean best;
-   the challenger is the best gait of a random posterior sample in which the
-   leader lost. The transitions that one gait uses and the other does not decide
-   between them; a trial on transition a shrinks the variance of the cost
-   difference by sum_L w_L^2 s_L^2 (1/n_a - 1/(n_a + 1)). A transition both gaits
-   use still counts on an axis whose |J_L| is near its kink (J_L within a few
-   posterior sd of 0), where its noise moves the costs (``kink=1.0``, a weight; measured on
-   the bench it cuts the mean trials by a third). The policy runs the
-   transition with the largest shrinkage reachable from the current state, or a
-   two-move chain (current -> i -> j) when that gains more per move.
+4. Next trial: top-two Thompson sampling. The leader is the posterior-mean best; the
+   challenger is the best gait of a random posterior sample in which the leader lost
+   (with ``epsilon``: lost by more than epsilon). The transitions that one gait uses and
+   the other does not decide between them; a trial on transition a shrinks the variance
+   of the cost difference by sum_L w_L^2 s_L^2 (1/n_a - 1/(n_a + 1)). A transition both
+   gaits use still counts on an axis whose |J_L| is near its kink (J_L within a few
+   posterior sd of 0), where its noise moves the costs (``kink=1.0``, a weight; measured
+   on the bench it cuts the mean trials by a third). The policy runs the transition with
+   the largest shrinkage reachable from the current state, or a two-move chain (current
+   -> i -> j) when that gains more per move.
 5. Stop when every task's confidence reaches ``confidence`` (never before the Euler
    round is complete), or at ``max_trials``. The posterior is analysed every
    ``replan`` trials (4), so a stop can come up to 3 trials after it was earned.
 
-Measured limits (bench setup: Table I I-shape, sigma = 3 per axis, 3000-trial cap). The
-only close call is S_I1 (cost 15) against S_I2 = 00,10,11,01 (cost 14); their costs
-differ by the arcs 01->10 against 01->00->10 on x and y, plus the |J_y| and |J_theta|
-kinks through the shared arcs 10->11, 11->01. Seeds 0-199: 98.5% correct, mean 615
-trials; seeds 200-399: 94.5% correct (94.8% of the runs that claimed 0.95), mean 641.
-Fixed allocations with the same stop, for comparison: only the differing arcs (returns
-10->01) almost never reach 0.95 in 3000 trials (the kinks stay open); alternating the
-two gaits: 99.0% correct, mean 690. A stop at "posterior >= 0.95" is a boundary that
-grows like sqrt(n) in the summed evidence, so the mean trials scale with the per-trial
-variance of the cost difference (about 350 here, at least 270 from x and y alone); an
-idealised random walk with that variance needs a mean of about 640 trials for 95%
-correct, and a sequential test that knew the gap (+-1) about 360 at variance 270. Tried, not
-better on 400 seeds: a delta-method gain (posterior mean of the squared derivative of
-the cost difference, 96.8% / 611), the same averaged over all challengers (96.8% / 660),
-and, on 100 seeds, kink weights 2 and 4 and replanning every trial.
+Measured limits (bench: Table I I-shape, sigma = 3 per axis, 400 seeds, 3000-trial cap;
+``make bench``, module ``bench_adaptive``). The only close call is S_I1 (cost 15) against
+S_I2 = 00,10,11,01 (cost 14): their costs differ by the arcs 01->10 against 01->00->10,
+on x (the gap) and on y (|J_y| is far from its kink, so y noise counts in full), plus
+|J_theta|, whose true value is 0 for both (a kink: the shared arcs 10->11, 11->01 decide
+how much theta noise counts). Each trial on a differing arc so carries about 21-27
+units^2 of noise against a gap of 1, and reaching it costs moves (01->10 and
+01->00->10 both end at 10 and need a way back to 01). Figures:
+
+* default stop: 96.5% correct (96.7% of the runs that claimed 0.95), mean 628 trials,
+  median 280;
+* ``--epsilon 0.25``: 96.5% correct, mean 430, median 226, calibrated (96.5%);
+* ``--epsilon 0.5``: 93.5% correct, mean 297: a claim of 95% within 0.5 is right only
+  93.5% of the time here (optional stopping on a flat-prior posterior), so not calibrated.
+
+The issue's goal (>= 95% correct with <= 400 trials, calibrated) is therefore not met:
+the nearest calibrated point is --epsilon 0.25 at 430. Tried, within the noise of 400
+seeds (±0.9-1.2% correct, ±30 trials): allocating by tracking the circulation that
+minimises the delta-method variance of every challenger (worse, 941 on 40 seeds), a
+delta-method gain, kink weights 0.5 and 2, replanning every trial (fewer trials, but
+94.5% correct), a Student-t posterior, a 100-trial burn-in, a geometric schedule of
+stop checks, the most probable gait as the leader (97.3% / 463). Only the differing
+arcs (returns 10->01) never reach 0.95: gaits through a shared arc sampled once (e.g.
+00,10,11 through 10->11) stay plausible.
 """
 
 from __future__ import annotations
@@ -276,7 +285,10 @@ class AdaptivePolicy:
         if p >= self.target:
             return None
         cand = self._candidates(task)
-        lost = np.flatnonzero(np.argmax(c, axis=1) != lead)
+        if self.epsilon is not None:  # samples in which the leader is not within epsilon
+            lost = np.flatnonzero(c[:, lead] < c.max(axis=1) - self.epsilon)
+        else:
+            lost = np.flatnonzero(np.argmax(c, axis=1) != lead)
         row = c[self.rng.choice(lost)] if len(lost) else c[self.rng.integers(len(c))]
         row = row.copy()
         row[lead] = -np.inf

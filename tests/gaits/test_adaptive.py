@@ -13,11 +13,12 @@ from host.synthetic import SyntheticRobot, paper_rewards
 S_I1 = ["01", "10", "11"]
 
 
-def learn(seed: int, sigma: float, confidence: float, start: int = 0):
+def learn(seed: int, sigma: float, confidence: float, start: int = 0,
+          epsilon: float | None = None):
     r = paper_rewards("i-shape")
     robot = SyntheticRobot(r, sigma, seed=seed, start=start)
     pol = AdaptivePolicy(r.states, ("translate+x",), confidence=confidence, seed=seed,
-                         max_trials=2000)
+                         max_trials=2000, epsilon=epsilon)
     moves = []
     while not pol.done():
         i, j = pol.next_transition(robot.state)
@@ -46,6 +47,20 @@ def test_calibrated_on_a_small_case() -> None:
         trials.append(pol.trials)
     assert right >= 33  # P(X <= 32 | n=40, p=0.9) < 5%
     assert np.mean(trials) < 240  # fewer than the paper's 20 fixed rounds
+
+
+def test_epsilon_stops_sooner_with_a_gait_within_epsilon() -> None:
+    """--epsilon 0.5 on Table I: S_I2 is 1 below S_I1, so "within 0.5" still means S_I1;
+    the indifference zone only lets the learner stop sooner."""
+    right, with_eps, without = 0, [], []
+    for seed in range(30):
+        pol, _ = learn(seed, sigma=2.0, confidence=0.9, epsilon=0.5)
+        assert pol.confidence()["translate+x"] >= 0.9 or pol.trials >= 2000
+        right += pol.best()["translate+x"] == S_I1
+        with_eps.append(pol.trials)
+        without.append(learn(seed, sigma=2.0, confidence=0.9)[0].trials)
+    assert right >= 24  # P(X <= 23 | n=30, p=0.9) < 5%
+    assert np.mean(with_eps) < np.mean(without)
 
 
 def test_string_states_and_outputs() -> None:
