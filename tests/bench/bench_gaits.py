@@ -63,24 +63,34 @@ def _enumeration_rows() -> list[tuple[str, str, str]]:
     return rows
 
 
+def _baseline(p, k: int) -> str:
+    cyc, ok, bt, bval = solve_mtz(p, BASELINE_LIMIT[k])
+    if ok:
+        return f"rooted MTZ HiGHS: {bt:.2f} s, cost {bval:g}"
+    return (f"rooted MTZ HiGHS: not proven in {BASELINE_LIMIT[k]:.0f} s"
+            + (f" (best {bval:g})" if bval is not None else ""))
+
+
 def _milp_rows() -> list[tuple[str, str, str]]:
+    """Issue #7's goal: K = 16 < 1 s, K = 32 < 5 s, K = 64 < 30 s, proven optimal, each
+    next to the rooted-MTZ baseline measured in the same run. Seed 0 is the goal's
+    instance; seeds 1-3 show the spread (at K = 32 without the 30-45 s baseline)."""
     rows = []
-    for m in (4, 5, 6):
-        r = random_rewards(m, 2, seed=0)
-        k = r.K
-        t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp"))
-        p = build_problem(r, Objective(TASKS["translate+x"]))
-        cyc, ok, bt, bval = solve_mtz(p, BASELINE_LIMIT[k])
-        base = (f"rooted MTZ HiGHS: {bt:.1f} s, cost {bval:g}" if ok else
-                f"rooted MTZ HiGHS: not proven in {BASELINE_LIMIT[k]:.0f} s"
-                + (f" (best {bval:g})" if bval is not None else ""))
-        first = res.stats.get("first_seconds")
-        tie = (f" ({first:.2f} s to the proven optimum, the rest is the exact tie search)"
-               if k <= 16 and first is not None else "")
-        state = "proven optimal" if res.optimal else f"gap {res.gap}"
-        rows.append((f"MILP K={k} random [-10,10] translate+x",
-                     f"{t:.2f} s{tie}, {state}, cost {res.best.cost:g}, "
-                     f"{len(res.best.states)} states", base))
+    for m, seeds, repeat in ((4, (0, 1, 2, 3), 3), (5, (0, 1, 2, 3), 1), (6, (0,), 1)):
+        for seed in seeds:
+            r = random_rewards(m, 2, seed=seed)
+            k = r.K
+            times = []
+            for _ in range(repeat):
+                t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp"))
+                times.append(t)
+            p = build_problem(r, Objective(TASKS["translate+x"]))
+            base = _baseline(p, k) if seed == 0 or k == 16 else "(baseline: seed 0 only)"
+            state = "proven optimal" if res.optimal else f"gap {res.gap}"
+            best = f"min of {repeat}" if repeat > 1 else "one run"
+            rows.append((f"MILP K={k} seed {seed} random [-10,10] translate+x",
+                         f"{min(times):.2f} s ({best}), {state}, cost {res.best.cost:g}, "
+                         f"{len(res.best.states)} states", base))
     return rows
 
 
