@@ -46,7 +46,9 @@ Measured on i-shape, --tasks translate+x (learning trials): --confidence 0.95 sp
 240 in 2 of 2 runs (reached 0.64, 0.79; 0.9 and 0.8 spent it too); --epsilon 0.5 in 3 of 4
 (one stop at 200); --epsilon 1 stopped at 68-236 in 17 of 18 runs (one spent the budget
 at 0.91); --epsilon 1.5 at 84-148 in 8 of 8; --epsilon 2 at 48-76 in 6 of 6. The chosen
-gait was 01,10,11 in every run.
+gait was 01,10,11 in every run. Re-measured with the policy of 73bb871 (the epsilon
+challenger): --epsilon 2 at 52-136 in 11 of 11, --confidence 0.95 spent the budget in 2 of 2;
+midline-s rotate± --epsilon 1 at 48-52 from a fresh emulator (104 after the test's two runs).
 
 What is asserted, and why it is honest:
 
