@@ -68,6 +68,7 @@ TIE_CHECK_MAX_K = 16  # above: no extra solve to look for ties beyond the second
 # K on: measured K = 32 seeds 0-2 6.8/2.3/3.4 s -> 4.9/2.5/3.5 s, K = 64 seeds 0-1
 # 21.4/46.5 s -> 10.2/42.7 s; at K = 16 it was 3-10 % slower, so not there
 RELIABLE_MIN_K = 32
+LEX_MAX_OBJECTIVE = 1e7  # largest |W·cost| for the lexicographic solve
 # HiGHS's own search heuristics (sub-MIPs, the feasibility jump) mostly cost time when
 # a cutoff is known: in the lexicographic solve (K <= 16), phase two and the tie search
 # (K = 32 seeds 0-3 phase two 0.44/0.08/1.08/0.50 s -> 0.18/0.07/0.78/0.24 s); phase one
@@ -542,10 +543,16 @@ def lexicographic_ok(model: CycleModel) -> bool:
     """The first circuit can be solved in one lexicographic solve: integral costs, the
     plain task cost (no rate, no variance row), and K small enough for the full tie
     search and for the perturbed objective's range (W·cost in doubles, exact)."""
-    p = model.p
-    if not 2 <= model.k <= TIE_CHECK_MAX_K or p.objective.per_second or model.extra:
+    p, k = model.p, model.k
+    if not 2 <= k <= TIE_CHECK_MAX_K or p.objective.per_second or model.extra:
         return False
-    return model.integral_costs(model.objective(model.arc_value()), 0.0)
+    if not model.integral_costs(model.objective(model.arc_value()), 0.0):
+        return False
+    # |cost| <= K·max|a·T_ij| + sum_L b_L·K·max|T_L|; W·that must stay far inside the
+    # doubles' exact integers and HiGHS's tolerances (the bench: ~2e6)
+    pen = sum(p.task.b[L] * k * float(np.abs(p.T[L]).max()) for L in model.pen)
+    bound = k * float(np.abs(model.arc_value()).max(initial=0.0)) + pen
+    return (k ** 3 + k ** 2) * bound <= LEX_MAX_OBJECTIVE
 
 
 def first_lexicographic(model: CycleModel, deadline: float):

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from host.gaits import TASKS, milp, optimize
 from host.gaits import heuristic as heur
 from host.gaits.objective import Objective, build_problem
+from host.gaits.tasks import parse_weights
 from host.rewards import Rewards
 from host.states import all_states
 from host.synthetic import random_rewards
@@ -79,6 +80,12 @@ def test_which_problems_take_the_lexicographic_path() -> None:
     assert not ok(random_rewards(3, 2, seed=0, integer=False), task=task)
     assert not ok(random_rewards(3, 2, seed=0, with_durations=True), task=task,
                   per_second=True)
+    big = parse_weights("x=1000,y=-1")  # W·cost would leave HiGHS's exact range
+    assert not ok(random_rewards(4, 2, seed=0), task=big)
+
+
+def test_large_integral_weights_take_the_two_phase_path_and_agree() -> None:
+    agree(rewards_from(5, 3, -2, 2), 2, weights="x=1000,y=-3,theta=-7")
 
 
 def test_time_limit_reports_the_incumbent_and_not_optimal() -> None:
