@@ -315,17 +315,23 @@ class Link:
                 raise _Disconnected()
             try:
                 ser.write(wire)
+                failed = False
             except (serial.SerialException, OSError, TypeError, AttributeError, ValueError):
-                self._lost()
-                raise _Disconnected() from None
-            now = time.monotonic()
-            if self._last_tx:
-                gap = now - self._last_tx
-                if gap > self._max_tx_gap:
-                    self._max_tx_gap = gap
-            self._last_tx = now
-            self._count("frames_out")
-            self._count("bytes_out", len(wire))
+                failed = True
+            if not failed:
+                self._sent(len(wire))
+        if failed:  # outside _wlock: _lost takes it (a Lock, not re-entrant)
+            self._lost(ser)
+            raise _Disconnected() from None
+
+    def _sent(self, nbytes: int) -> None:
+        """Transmit bookkeeping of one written frame (under _wlock)."""
+        now = time.monotonic()
+        if self._last_tx:
+            self._max_tx_gap = max(self._max_tx_gap, now - self._last_tx)
+        self._last_tx = now
+        self._count("frames_out")
+        self._count("bytes_out", nbytes)
 
     def send(self, name: str, fields: dict[str, Any] | None = None, seq: int | None = None) -> None:
         """Send a message that has no answer (HEARTBEAT). Lost silently if disconnected."""
@@ -572,8 +578,12 @@ class Link:
 
     # ------------------------------------------------------------------ reconnect
 
-    def _lost(self) -> None:
+    def _lost(self, failed: Any = None) -> None:
+        """The port is gone: drop it and look for it again. ``failed``: the port object
+        whose write failed; if the reader has already replaced it, nothing is dropped."""
         with self._wlock:
+            if failed is not None and self._ser is not failed:
+                return
             ser, self._ser = self._ser, None
         if ser is None or self._closing.is_set():
             return

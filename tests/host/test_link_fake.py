@@ -212,3 +212,50 @@ def test_gait_and_telemetry_arguments_are_checked_before_sending() -> None:
             dev.telemetry(0)
         sent = [x for x in fd.received[n:] if x not in ("HEARTBEAT", "PING")]
         assert sent == []
+
+
+class _WriteFails:
+    """A port that reads nothing and fails every write (unplugged mid-write)."""
+
+    in_waiting = 0
+
+    def read(self, n: int) -> bytes:
+        time.sleep(0.005)
+        return b""
+
+    def write(self, data: bytes) -> int:
+        import serial
+
+        raise serial.SerialException("device reports readiness to write but returned no data")
+
+    def close(self) -> None:
+        pass
+
+
+def test_a_failed_write_drops_the_port_without_deadlocking() -> None:
+    """Regression: _write held the write lock while _lost took it again (a Lock, not
+    re-entrant), so a write that failed before the reader noticed the unplug hung the
+    caller, the reader and the heartbeat for good."""
+    from host.link import _Disconnected
+
+    with Link("loop://", timeout=0.02, retries=0, budget=0.0).open() as link:
+        link.reconnect_enabled = False
+        broken = _WriteFails()
+        with link._wlock:
+            link._ser = broken
+        out: list[BaseException | None] = []
+
+        def write() -> None:
+            try:
+                link._write(b"\x00")
+                out.append(None)
+            except BaseException as e:  # noqa: BLE001 - the test inspects it
+                out.append(e)
+
+        t = threading.Thread(target=write, daemon=True)
+        t.start()
+        t.join(5.0)
+        assert not t.is_alive(), "the failed write deadlocked"
+        assert out and isinstance(out[0], _Disconnected)
+        assert link.counters["disconnects"] == 1
+        assert link._ser is None
