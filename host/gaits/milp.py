@@ -40,6 +40,30 @@ at the optimum; the heuristic's circuit as a phase-one cutoff (seeds 0-3
 21/2.7/16/5.0 s). HiGHS's branch and bound at K = 32 is chaotic: small changes move
 single seeds by 2-5x either way.
 
+Also measured and left out at K = 32 (seeds 0-7, CPU s on a loaded machine; this flow
+7.0/3.6/4.2/5.4/12.1/4.9/31.8/30.3): reduced-cost fixing from the separated root LP
+(x_a = 0 when LP bound - reduced cost < level - 0.5). At the heuristic's cost as level
+(40-635 of 992 arcs fixed) phase one got slower (seed 0 6.5 -> 12.5, seed 3 4.6 -> 7.5,
+seed 4 12.8 -> 62): HiGHS already fixes by reduced cost at its restarts once it has an
+incumbent. Even at the optimum as level (632-827 arcs) the bare phase one took
+4.1/2.5/0.5/1.5/29/1.6/17/19 against 5.6/3.2/3.1/4.7/12.8/4.1/24/27 without. In phase
+two, where the cost is proven and the fixing exact: 0.5/0.07/1.0/0.45/0.8/1.2/8.8 against
+0.3/0.1/1.4/0.3/1.2/0.65/7.9 without (seeds 0-6), no gain; phase two as cost searches
+under a key row, stopped at the first circuit of cost C: slower. What is slow is finding
+the optimum, not proving it: with it as cutoff (nothing above it) phase one proves it in
+7.9/2.9/0.4/0.5/8.3/3.1/3.4/3.3, and HiGHS's own search finds seed 7's optimum at 28.3 s
+of 28.7. Incumbents tried, all too weak (1-15 below the optimum): the heuristic with more
+effort (300 kicks x 6 starts, 4 s) or Or-opt of any run length; a MIP on the ~110 arcs of
+reduced cost <= 1 (0.6-4.8 s to solve, optimum on 6 of 8; 300 nodes of it and then a
+cutoff solve: 7.4/4.2/2.5/1.4/26/11/25/16); HiGHS random-seed runs of 2 s or 200 nodes.
+A cutoff only when the heuristic is within 1 of the LP bound never applies (5.8-18.8).
+Descending levels (is there a circuit of cost >= L, L = floor(LP bound), L - 1, ...; the
+first one found is optimal): the proofs far above the optimum are cheap (0.1-1.7 s), but
+phase one went 7.0/3.3/2.6/5.4/10.6/3.7/25/30 -> -/-/1.7/1.3/20/7.9/7.4/6.9 stopping at
+the last level's first circuit (mip_max_improving_sols = 1, which on seeds 0-1 stops at a
+circuit below the cutoff: no answer), seed 0 16 solving the last level in full (it proves
+the optimum again); a large mip_abs_gap instead prunes the optimum (wrong answers).
+
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
 """
