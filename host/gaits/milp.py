@@ -19,8 +19,8 @@ Model (maximise; self-loops are standing still and are left out):
   integer solutions are single circuits and no solve has to be repeated;
 * with integral costs, two phases: the best cost (t integral too, so HiGHS prunes by
   whole units), then the least tie key (fewer transitions, first state, second state)
-  among the circuits of that cost; for K <= 16 a tie search settles the rest of the
-  canonical order;
+  among the circuits of that cost; a tie search settles the rest of the canonical
+  order (at every K: it was K <= 16 only, which gave K = 32 seed 2 a later tie);
 * for K <= 16 with integral costs the first circuit comes instead from one
   lexicographic solve, W·cost - tie key with W > every key difference, cut off at a
   heuristic circuit (``host.gaits.heuristic``: cycle covers of linearised costs, then
@@ -87,7 +87,11 @@ from host.gaits.result import TIE_TOL, ties
 EPS = 1e-6
 MAX_LP_ROUNDS = 60
 MAX_TIES = 32
-TIE_CHECK_MAX_K = 16  # above: no extra solve to look for ties beyond the second state
+# the tie search (ties beyond length, first and second state) runs at every K up to this:
+# it was 16, and K = 32 seed 2 then gave a tied circuit later in the canonical order than
+# the enumeration's (the same cost, length, first and second state)
+TIE_CHECK_MAX_K = 1 << 30
+LEX_MAX_K = 16  # the lexicographic first solve up to this K (measured slower at K = 32)
 # HiGHS trusts a pseudocost after 1 branching (default 8 strong-branching tries) from this
 # K on: measured K = 32 seeds 0-2 6.8/2.3/3.4 s -> 4.9/2.5/3.5 s, K = 64 seeds 0-1
 # 21.4/46.5 s -> 10.2/42.7 s; at K = 16 it was 3-10 % slower, so not there
@@ -568,7 +572,7 @@ def lexicographic_ok(model: CycleModel) -> bool:
     plain task cost (no rate, no variance row), and K small enough for the full tie
     search and for the perturbed objective's range (W·cost in doubles, exact)."""
     p, k = model.p, model.k
-    if not 2 <= k <= TIE_CHECK_MAX_K or p.objective.per_second or model.extra:
+    if not 2 <= k <= LEX_MAX_K or p.objective.per_second or model.extra:
         return False
     if not model.integral_costs(model.objective(model.arc_value()), 0.0):
         return False
