@@ -40,9 +40,10 @@ at the optimum; the heuristic's circuit as a phase-one cutoff (seeds 0-3
 21/2.7/16/5.0 s). HiGHS's branch and bound at K = 32 is chaotic: small changes move
 single seeds by 2-5x either way.
 
-Also measured and left out at K = 32 (seeds 0-7, CPU s on a loaded machine; this flow
-7.0/3.6/4.2/5.4/12.1/4.9/31.8/30.3): reduced-cost fixing from the separated root LP
-(x_a = 0 when LP bound - reduced cost < level - 0.5). At the heuristic's cost as level
+Also measured and left out at K = 32 (seeds 0-7, CPU s on a loaded machine; the flow
+without the tie search above K = 16 took 7.0/3.6/4.2/5.4/12.1/4.9/31.8/30.3):
+reduced-cost fixing from the separated root LP (x_a = 0 when LP bound - reduced cost
+< level - 0.5). At the heuristic's cost as level
 (40-635 of 992 arcs fixed) phase one got slower (seed 0 6.5 -> 12.5, seed 3 4.6 -> 7.5,
 seed 4 12.8 -> 62): HiGHS already fixes by reduced cost at its restarts once it has an
 incumbent. Even at the optimum as level (632-827 arcs) the bare phase one took
