@@ -63,10 +63,13 @@ def _enumeration_rows() -> list[tuple[str, str, str]]:
     return rows
 
 
+GOAL_S = {16: 1.0, 32: 5.0, 64: 30.0}  # issue #7
+
+
 def _baseline(p, k: int) -> str:
     cyc, ok, bt, bval = solve_mtz(p, BASELINE_LIMIT[k])
     if ok:
-        return f"rooted MTZ HiGHS: {bt:.2f} s, cost {bval:g}"
+        return f"rooted MTZ HiGHS (no tie-break): {bt:.2f} s, cost {bval:g}"
     return (f"rooted MTZ HiGHS: not proven in {BASELINE_LIMIT[k]:.0f} s"
             + (f" (best {bval:g})" if bval is not None else ""))
 
@@ -89,8 +92,9 @@ def _milp_rows() -> list[tuple[str, str, str]]:
             state = "proven optimal" if res.optimal else f"gap {res.gap}"
             best = f"min of {repeat}" if repeat > 1 else "one run"
             rows.append((f"MILP K={k} seed {seed} random [-10,10] translate+x",
-                         f"{min(times):.2f} s ({best}), {state}, cost {res.best.cost:g}, "
-                         f"{len(res.best.states)} states", base))
+                         f"{min(times):.2f} s ({best}), {state} with the enumeration's "
+                         f"tie-break, cost {res.best.cost:g}, {len(res.best.states)} states",
+                         f"{base}; goal {GOAL_S[k]:g} s"))
     return rows
 
 
