@@ -482,6 +482,7 @@ def solve_top(problem: Problem, n: int, time_limit: float | None) -> MilpOutcome
     optimal, gap, infeasible = True, 0.0, False
     first_s = None
     model.tie_check = problem.k <= TIE_CHECK_MAX_K
+    tie_capped = False
     first = first_lexicographic(model, deadline) if lexicographic_ok(model) else None
     while True:
         if first is not None:  # no circuit ties with it in cost and key (when proven)
@@ -508,6 +509,7 @@ def solve_top(problem: Problem, n: int, time_limit: float | None) -> MilpOutcome
         if len(found) >= n and not ties(found[n - 1][1], val):
             break
         if len(found) >= n and len(found) >= n + MAX_TIES:
+            tie_capped = True  # the cost is proven, the order among these ties is not
             break
         if len(found) == n and model.unique and not model.tie_mode:
             break  # phase two proved that nothing ties with the n-th in cost and key
@@ -516,7 +518,8 @@ def solve_top(problem: Problem, n: int, time_limit: float | None) -> MilpOutcome
         if len(found) == n:  # only ties are still of interest: cap the search there
             _keep_ties(model, found[n - 1], found)
     stats = {"solves": model.solves, "lp_solves": model.lp_solves, "cuts": len(model.cuts),
-             "seconds": time.perf_counter() - t0, "first_seconds": first_s}
+             "seconds": time.perf_counter() - t0, "first_seconds": first_s,
+             "tie_break_proven": not tie_capped, "ties_found": len(found)}
     cycles = [c for c, v in found if len(found) <= n or v >= found[n - 1][1] - _tol(v)]
     return MilpOutcome(cycles, optimal, gap if not optimal else 0.0, infeasible, stats)
 

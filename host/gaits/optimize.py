@@ -176,7 +176,11 @@ def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> 
     lines.append(f"Best: {' -> '.join(b.states)} -> {b.states[0]}, cost {b.cost:.4g} "
                  f"(J_x {b.J['x']:.4g}, J_y {b.J['y']:.4g}, J_θ {b.J['theta']:.4g}).")
     tied = [g for g in ranked[1:] if abs(g.cost - b.cost) <= TIE_TOL * max(1.0, abs(b.cost))]
-    if tied:
+    if res.stats.get("tie_break_proven") is False:
+        n = res.stats.get("ties_found", "many")
+        lines.append(f"At least {n} circuits tie at that cost: the cost is proven, the "
+                     f"canonical order was only checked among those {n}.")
+    elif tied:
         lines.append(f"Tied with {len(tied)} other gait(s) at that cost: chose the one with "
                      "fewer transitions, then the canonical order.")
     elif len(ranked) > 1:
