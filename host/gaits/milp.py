@@ -552,20 +552,11 @@ def _keep_ties(model: CycleModel, ref: tuple[tuple[int, ...], float],
                  if ties(v, value) and tie_key(k, f) == key)
         model.cutoff = exact_value(p, cyc) - 0.5
         model.tie_mode = True
-        ref = canonical(cyc)
-        r0 = ref[0]
-        model.lb_fix[model.iz + r0] = 1.0
-        for i in range(r0):
-            model.ub_fix[model.iy + i] = 0.0
-            model.ub_fix[model.iz + i] = 0.0
-        if r0 == 0:
-            model.lb_fix[model.arc_index(0, ref[1])] = 1.0
+        _fix_key(model, cyc)
+        r0 = canonical(cyc)[0]
         for j in range(s2 + 1, k):
             if j != r0:
                 model.ub_fix[model.arc_index(r0, j)] = 0.0
-        length = np.zeros(model.nv)
-        length[: model.na] = 1.0
-        model.add_row(length, len(cyc), len(cyc))
         return
     floor = 0.0 if lam else value
     model.add_row(-c, floor - 1e-6 * max(1.0, abs(floor)), np.inf)
