@@ -5,18 +5,12 @@ import json
 
 import pytest
 
-import host.cli.learn_cmds as learn_cmds
 from host.cli.main import main
-from host.pose import register
-from tests.learning.fakes import FakeDevice, FakePose
 
 
 @pytest.fixture
-def fake(monkeypatch):
-    dev = FakeDevice(noise=0.3, seed=5)
-    monkeypatch.setattr(learn_cmds, "open_device", lambda port: dev)
-    register("fake", lambda arg, **_: FakePose(dev), "fake")
-    return dev
+def fake_seed() -> int:
+    return 5
 
 
 @pytest.mark.parametrize("argv,match", [
