@@ -348,6 +348,8 @@ def _opt(v: int | None) -> Any:
 
 # ---------------------------------------------------------------------- device
 
+_WAIT_CHECKS = 50  # PINGs wait_device spends before it says the device clock is stuck
+
 
 class Device:
     """One manduca device behind a :class:`host.link.Link`, handshake done."""
@@ -548,12 +550,17 @@ class Device:
         device clock itself (a PING) so that it never returns early."""
         clock = self.link.clock
         target = self._device_now() + seconds
-        for _ in range(10):
-            left = target - clock.now()
+        left = target - clock.now()  # the model's view first: no PING while it sleeps
+        for _ in range(_WAIT_CHECKS):
             if left > 0:
                 clock.wait_device(left)
-            if self._device_now() >= target:
+            now = self._device_now()
+            if now >= target:
                 return
+            left = target - now  # the model ran ahead of the device (a stalled emulator)
+        raise DeviceError(f"the device clock did not reach +{seconds:g} s "
+                          f"({_WAIT_CHECKS} checks; it is {left:.3g} s short)",
+                          "the device or its emulator is stalled: check the port and the load")
 
     def _device_now(self) -> float:
         """The device clock as a PONG reports it (exact, at most one round trip old)."""

@@ -63,3 +63,50 @@ def test_wait_device_uses_the_measured_rate() -> None:
     c.wait_device(2.0)  # 2 device seconds = 40 ms of wall time
     took = time.monotonic() - start
     assert 0.03 <= took < 0.5
+
+
+class _AheadClock:
+    """A clock model that runs ahead of the device (as when an emulator stalls)."""
+
+    def __init__(self, dev_times: list[float], ahead: float) -> None:
+        self.dev_times, self.ahead = dev_times, ahead
+
+    def now(self) -> float:
+        return self.dev_times[0] + self.ahead
+
+    def wait_device(self, seconds: float) -> None:
+        self.dev_times[0] += seconds / 2  # the device only does half of what was waited
+
+
+def _device_on(clock: _AheadClock, stuck: bool = False):
+    from types import SimpleNamespace
+
+    from host.device import Device
+
+    dev = Device.__new__(Device)
+    dev.link = SimpleNamespace(clock=clock)
+    if stuck:
+        clock.wait_device = lambda seconds: None  # type: ignore[method-assign]
+    def ping() -> float:  # a PONG: the round trip itself takes 1 ms of device time
+        if not stuck:
+            clock.dev_times[0] += 0.001
+        return clock.dev_times[0]
+
+    dev._device_now = ping  # type: ignore[method-assign]
+    return dev
+
+
+def test_wait_device_never_returns_early_when_the_model_runs_ahead() -> None:
+    """Regression: with the model 0.5 s ahead of a device that lags, wait_device gave up
+    after 10 PINGs and returned 0.2 s early (seen in CI on a busy machine)."""
+    t = [5.0]
+    _device_on(_AheadClock(t, ahead=0.5)).wait_device(1.0)
+    assert t[0] >= 6.0
+
+
+def test_wait_device_on_a_stuck_device_clock_says_so() -> None:
+    from host.errors import DeviceError
+
+    t = [5.0]
+    with pytest.raises(DeviceError, match="did not reach"):
+        _device_on(_AheadClock(t, ahead=0.5), stuck=True).wait_device(1.0)
