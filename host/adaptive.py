@@ -59,7 +59,12 @@ units^2 of noise against a gap of 1, and reaching it costs moves (01->10 and
   93.5% of the time here (optional stopping on a flat-prior posterior), so not calibrated.
 
 The issue's goal (>= 95% correct with <= 400 trials, calibrated) is therefore not met:
-the nearest calibrated point is --epsilon 0.25 at 430. Tried, within the noise of 400
+the nearest calibrated point is --epsilon 0.25 at 430. It is below what a learner that
+is right >= 95% on every robot can do on this one: ``host.adaptive_bound`` (Garivier and
+Kaufmann's bound, x and y of the three decisive arcs only) gives E[trials] >= 859 here.
+A Bayesian stop goes below that bound on a robot only by being wrong more often on
+others (the bench checks calibration across 200 robots like Table I: 97.4% of the 192
+runs that claimed 0.95 were right, mean 361 trials, median 98). Tried, within the noise of 400
 seeds (±0.9-1.2% correct, ±30 trials): allocating by tracking the circulation that
 minimises the delta-method variance of every challenger (worse, 941 on 40 seeds), a
 delta-method gain, kink weights 0.5 and 2, replanning every trial (fewer trials, but
