@@ -14,13 +14,19 @@ Model (maximise; self-loops are standing still and are left out):
   separated from the LP relaxation (support components and max-flow min-cuts)
   before branching, and from integer solutions (their extra cycles) after it,
   until the solution is one circuit; the cuts found are kept for later solves
-  (--top N no-good cuts, the tie check, Dinkelbach iterations);
+  (--top N no-good cuts, phase two, the tie search, Dinkelbach iterations);
 * rooted MTZ order rows as well (u_j >= u_i + 1 - K(1 - x_ij) - K z_j), so that HiGHS's
   integer solutions are single circuits and no solve has to be repeated;
-* with integral costs, two phases: the best cost (t integral too, so HiGHS prunes by
-  whole units), then the least tie key (fewer transitions, first state, second state)
-  among the circuits of that cost; a tie search settles the rest of the canonical
-  order (at every K: it was K <= 16 only, which gave K = 32 seed 2 a later tie);
+* with integral costs, two phases: the best cost C (t integral too, so HiGHS prunes by
+  whole units), then phase two by probing (``_least_key_probing``): yes/no questions
+  about circuits of cost C, each a solve of the cost under a cutoff at C with a few
+  bounds fixed - a shorter one? a smaller root? then, position by position up to
+  PROBE_DEPTH + 1, with the arc to each smaller state j (an LP with the cuts so far
+  skips most j)? - so the canonical order's first states are proven; a tie search
+  (the proven first arcs fixed, the circuits found as no-goods) settles the rest. A
+  fixed arc cuts the tree down far more than one search for the least key under a
+  cost row (K = 64 seed 0: 16.9 s for that search, 4.5 s for the four probes it took;
+  K = 32 seed 0: the tie check 7.4 s before, 4.0 s with the second state fixed);
 * for K <= 16 with integral costs the first circuit comes instead from one
   lexicographic solve, W·cost - tie key with W > every key difference, cut off at a
   heuristic circuit (``host.gaits.heuristic``: cycle covers of linearised costs, then
@@ -65,6 +71,19 @@ the last level's first circuit (mip_max_improving_sols = 1, which on seeds 0-1 s
 circuit below the cutoff: no answer), seed 0 16 solving the last level in full (it proves
 the optimum again); a large mip_abs_gap instead prunes the optimum (wrong answers).
 
+Measured and left out in phase two (K = 32 seed 0, K = 64 seed 0, after phase one):
+probes under a cost cap row (cost <= C + 0.5, so the first circuit found ends a solve):
+K = 32 seeds 2-3 5.7/5.5 -> 10.3/11.8 s, and the cap in the tie search 4.0 -> 20.5 s
+(a flat objective, no reduced-cost fixing); Lawler's partition of the circuits other
+than the optimum (fix its first q arcs, exclude the next) as the tie check: K = 32 7.4 ->
+6.7 s, K = 64 phase two and tie search 23.6 -> 44.7 s (128 solves of 0.3-8 s); one
+search for any cost-C circuit with a smaller key (cost objective, key row): K = 64
+97 s; HiGHS 1.16 (highspy) instead of scipy's 1.12: K = 32 seeds 0-3 phase one
+4.4/4.6/1.6/1.6 s, tie check 8.6/3.7/0.7/1.0 s, no clear gain; options
+(mip_detect_symmetry off, mip_heuristic_effort 0.15, mip_lp_age_limit 30,
+mip_pool_soft_limit 2000, mip_pscost_minreliable 4; K = 32 seeds 0-3 31.6-38.6 s
+against 33.4 s), all within the noise or worse.
+
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
 """
@@ -88,16 +107,16 @@ from host.gaits.result import TIE_TOL, ties
 EPS = 1e-6
 MAX_LP_ROUNDS = 60
 MAX_TIES = 32
-# the tie search (ties beyond length, first and second state) runs at every K up to this:
-# it was 16, and K = 32 seed 2 then gave a tied circuit later in the canonical order than
-# the enumeration's (the same cost, length, first and second state)
-TIE_CHECK_MAX_K = 1 << 30
 LEX_MAX_K = 16  # the lexicographic first solve up to this K (measured slower at K = 32)
 # HiGHS trusts a pseudocost after 1 branching (default 8 strong-branching tries) from this
 # K on: measured K = 32 seeds 0-2 6.8/2.3/3.4 s -> 4.9/2.5/3.5 s, K = 64 seeds 0-1
 # 21.4/46.5 s -> 10.2/42.7 s; at K = 16 it was 3-10 % slower, so not there
 RELIABLE_MIN_K = 32
 LEX_MAX_OBJECTIVE = 1e7  # largest |W·cost| for the lexicographic solve
+# phase two probes the canonical order's states 2 .. PROBE_DEPTH + 1 (K = 32 seeds 0-7,
+# CPU s: the earlier key solve plus tie check 143 s in all; depth 1 131, 2 123, 3 118;
+# K = 64 seed 0: 34.5 -> 25.2 / 22.1 / 22.6)
+PROBE_DEPTH = 3
 # HiGHS's own search heuristics (sub-MIPs, the feasibility jump) mostly cost time when
 # a cutoff is known: in the lexicographic solve (K <= 16), phase two and the tie search
 # (K = 32 seeds 0-3 phase two 0.44/0.08/1.08/0.50 s -> 0.18/0.07/0.78/0.24 s); phase one
@@ -143,9 +162,10 @@ class CycleModel:
         self.cutoff: float | None = None  # cost a solution must reach (tie search)
         self.tie_mode = False  # length, first state (and second) fixed by the tie search
         self.int_t = False  # the |J| variables t are integral (integral data)
-        self.tie_check = False  # phase two also looks for a tie in cost and key
-        self.unique = False  # phase two proved the last circuit has no such tie
-        self.pending: tuple[int, ...] | None = None  # the tie phase two found instead
+        self.unique = False  # the lexicographic solve proved nothing ties with its circuit
+        self.cost_proven_at: float | None = None  # perf_counter when an optimum was proven
+        self.s2_proven = False  # phase two proved the least second state (any root)
+        self.prefix_proven = 0  # ... and the arcs of the canonical order's first states
 
     # ----------------------------------------------------------------- model
     def _base_constraints(self):
@@ -481,13 +501,13 @@ def solve_top(problem: Problem, n: int, time_limit: float | None) -> MilpOutcome
     found: list[tuple[tuple[int, ...], float]] = []
     optimal, gap, infeasible = True, 0.0, False
     first_s = None
-    model.tie_check = problem.k <= TIE_CHECK_MAX_K
     tie_capped = False
     first = first_lexicographic(model, deadline) if lexicographic_ok(model) else None
     while True:
         if first is not None:  # no circuit ties with it in cost and key (when proven)
             (cyc, ok, g, status), first = first, None
             model.unique = ok
+            model.s2_proven = False
         else:
             cyc, ok, g, status = best_cycle(model, deadline)
         if cyc is None:
@@ -513,13 +533,14 @@ def solve_top(problem: Problem, n: int, time_limit: float | None) -> MilpOutcome
             break
         if len(found) == n and model.unique and not model.tie_mode:
             break  # phase two proved that nothing ties with the n-th in cost and key
-        if len(found) >= n and problem.k > TIE_CHECK_MAX_K:
-            break  # phase two's tie key (length, first and second state) decided it
         if len(found) == n:  # only ties are still of interest: cap the search there
             _keep_ties(model, found[n - 1], found)
     stats = {"solves": model.solves, "lp_solves": model.lp_solves, "cuts": len(model.cuts),
              "seconds": time.perf_counter() - t0, "first_seconds": first_s,
-             "tie_break_proven": not tie_capped, "ties_found": len(found)}
+             "tie_break_proven": not tie_capped, "ties_found": len(found),
+             # the first optimum's cost proven (before phase two and the tie search)
+             "cost_seconds": None if model.cost_proven_at is None
+             else model.cost_proven_at - t0}
     cycles = [c for c, v in found if len(found) <= n or v >= found[n - 1][1] - _tol(v)]
     return MilpOutcome(cycles, optimal, gap if not optimal else 0.0, infeasible, stats)
 
@@ -557,6 +578,10 @@ def _keep_ties(model: CycleModel, ref: tuple[tuple[int, ...], float],
         for j in range(s2 + 1, k):
             if j != r0:
                 model.ub_fix[model.arc_index(r0, j)] = 0.0
+        if model.s2_proven:  # phase two proved the first states: a tie shares them
+            ref = canonical(cyc)
+            for q in range(model.prefix_proven):
+                model.lb_fix[model.arc_index(ref[q], ref[q + 1])] = 1.0
         return
     floor = 0.0 if lam else value
     model.add_row(-c, floor - 1e-6 * max(1.0, abs(floor)), np.inf)
@@ -681,15 +706,12 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
 
     With integral costs in two phases: the best cost C (t integral, so HiGHS prunes every
     node whose bound is below the incumbent + 1), then the smallest tie key among the
-    circuits of cost C (cost fixed to C by one row, a cutoff below the first circuit's
-    key). One perturbed objective (cost·scale - key) does both in one solve, but its
-    nodes with a bound between C and C + 1 cannot be pruned: measured slower."""
-    if model.tie_mode and model.pending is not None:  # a tie phase two already found
-        cyc, model.pending = model.pending, None
-        return cyc, True, 0.0, "ok"
+    circuits of cost C, by probing (``_least_key_probing``). One perturbed objective
+    (cost·scale - key) does both in one solve, but its nodes with a bound between C and
+    C + 1 cannot be pruned: measured slower."""
     c = model.objective(model.arc_value(lam))
     model.unique = False
-    model.pending = None
+    model.s2_proven = False
     model.separate_lp(c, deadline)
     two_phase = model.integral_costs(c, lam)
     model.int_t = two_phase
@@ -700,8 +722,10 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
             (None, False, None, "limit")
     if len(cycles) == 1:
         proven = res.status == 0
+        if proven and model.cost_proven_at is None:
+            model.cost_proven_at = time.perf_counter()
         if proven and two_phase and not model.tie_mode:
-            return _least_key(model, c, cycles[0], deadline)
+            return _least_key_probing(model, c, cycles[0], deadline)
         return cycles[0], proven, 0.0 if proven else _gap(res), "ok"
     # time limit with a multi-cycle solution: every cycle alone is feasible, keep the best
     best = max(cycles, key=lambda cy: exact_value(model.p, cy, lam))
@@ -709,36 +733,87 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
     return best, False, _rel_gap(bound, exact_value(model.p, best, lam)), "ok"
 
 
-def _least_key(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...], deadline: float):
-    """Phase two: among the circuits of cyc's (proven optimal) cost, the least tie key.
+def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
+                       deadline: float):
+    """Phase two by probing: the least (length, root, second state) among the circuits of
+    cyc's proven optimal cost C, one question at a time, each a solve of the cost itself
+    (cost row C, so the first circuit found ends it) under a few fixed bounds: a circuit
+    of cost C that is shorter? (repeated while one is found) with a smaller root? then,
+    for each second state j below the best one's, in increasing order: with the arc
+    root -> j? The first j that has one is the least; a j whose LP (with the cuts so far)
+    cannot reach C is skipped without a solve. Returns like ``best_cycle``; sets
+    ``model.s2_proven`` and ``model.prefix_proven`` (the tie search then fixes the arcs
+    of the proven first states)."""
+    p, k = model.p, model.k
+    cost = exact_value(p, cyc)
+    model.s2_proven = False
+    base = len(model.extra)
+    fixed = (dict(model.lb_fix), dict(model.ub_fix))
+    model.add_row(-c, cost - 0.5, np.inf)  # for the LP screen (the solves: a cutoff)
+    length = np.zeros(model.nv)
+    length[: model.na] = 1.0
+    best, proven = canonical(cyc), True
 
-    With the tie search on (``model.tie_check``), cyc itself is left out and the key may
-    equal cyc's: finding nothing then also proves that no circuit ties with cyc in cost
-    and key (``model.unique``), which saves the tie search a solve."""
-    cost = exact_value(model.p, cyc)
-    key = tie_key(model.k, cyc)
-    model.unique = False
-    model.pending = None
-    model.add_row(-c, cost - 0.5, cost + 0.5)
-    n_extra = 1
-    if model.tie_check:
-        model.no_good(cyc)
-        n_extra = 2
+    def probe(rows, lb, ub, screen=False):
+        nonlocal proven
+        n0 = len(model.extra)
+        keep = (dict(model.lb_fix), dict(model.ub_fix))
+        for row, lo, hi in rows:
+            model.add_row(row, lo, hi)
+        model.lb_fix.update(lb)
+        model.ub_fix.update(ub)
+        try:
+            if screen and model.solve_lp(c).x is None:
+                return None
+            res, cycles = model.solve_mip(c, deadline, cost - 0.5, exact=True,
+                                          options=LEX_OPTIONS)
+        finally:
+            del model.extra[n0:]
+            model.lb_fix, model.ub_fix = keep
+        if res.x is None or len(cycles) != 1:
+            proven = proven and res.status == 2
+            return None
+        return canonical(cycles[0])
+
     try:
-        res, cycles = model.solve_mip(model.tie_key_vector(), deadline,
-                                      -(key + (0.5 if model.tie_check else -0.5)),
-                                      options=LEX_OPTIONS)
+        while len(best) > 2 and proven:  # shorter
+            x = probe([(length, -np.inf, len(best) - 1)], {}, {})
+            if x is None:
+                break
+            best = x
+        same_length = [(length, len(best), len(best))]
+        while best[0] > 0 and proven:  # smaller root: a state below it on the circuit
+            x = probe(same_length, {}, {model.iz + q: 0.0 for q in range(best[0], k)})
+            if x is None:
+                break
+            best = x
+        r0 = best[0]
+        fix = {model.iz + r0: 1.0}
+        below = {model.iy + i: 0.0 for i in range(r0)}
+        depth = 0
+        for pos in range(1, min(PROBE_DEPTH, len(best) - 1) + 1):
+            prefix = set(best[:pos])
+            for j in range(r0 + 1, best[pos]):
+                if j in prefix:
+                    continue
+                if not proven or time.perf_counter() > deadline:
+                    proven = False
+                    break
+                x = probe(same_length, {**fix, model.arc_index(best[pos - 1], j): 1.0},
+                          below, screen=True)
+                if x is not None:
+                    best = x
+                    break
+            if not proven:
+                break
+            fix[model.arc_index(best[pos - 1], best[pos])] = 1.0
+            depth = pos
+        model.s2_proven = proven
+        model.prefix_proven = depth if proven else 0
     finally:
-        del model.extra[-n_extra:]
-    if res.x is None:  # nothing else with a key as small: cyc it is
-        model.unique = model.tie_check and res.status == 2
-        return cyc, res.status == 2, 0.0, "ok"
-    if len(cycles) == 1:
-        if tie_key(model.k, cycles[0]) >= key:  # a tie in cost and key: the tie search
-            model.pending = cycles[0]  # starts with it instead of solving for it again
-            return cyc, res.status == 0, 0.0, "ok"
-        return cycles[0], res.status == 0, 0.0, "ok"
-    return cyc, False, 0.0, "ok"
+        del model.extra[base:]
+        model.lb_fix, model.ub_fix = fixed
+    return best, proven, 0.0, "ok"
 
 
 def _gap(res) -> float | None:

@@ -83,17 +83,19 @@ def _milp_rows() -> list[tuple[str, str, str]]:
         for seed in seeds:
             r = random_rewards(m, 2, seed=seed)
             k = r.K
-            times = []
+            times, cost_times = [], []
             for _ in range(repeat):
                 t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp"))
                 times.append(t)
+                cost_times.append(res.stats.get("cost_seconds") or t)
             p = build_problem(r, Objective(TASKS["translate+x"]))
             base = _baseline(p, k) if seed == 0 or k == 16 else "(baseline: seed 0 only)"
             state = "proven optimal" if res.optimal else f"gap {res.gap}"
             best = f"min of {repeat}" if repeat > 1 else "one run"
             rows.append((f"MILP K={k} seed {seed} random [-10,10] translate+x",
                          f"{min(times):.2f} s ({best}), {state} with the enumeration's "
-                         f"tie-break, cost {res.best.cost:g}, {len(res.best.states)} states",
+                         f"tie-break (the cost alone proven at {min(cost_times):.2f} s), "
+                         f"cost {res.best.cost:g}, {len(res.best.states)} states",
                          f"{base}; goal {GOAL_S[k]:g} s"))
     return rows
 

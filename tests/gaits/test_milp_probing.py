@@ -1,0 +1,52 @@
+"""The MILP's phase two by probing (integral costs, outside the lexicographic path):
+shorter? smaller root? smaller second (and further) state? one cost-C question at a
+time, then the tie search with the proven prefix fixed. Forced here at small K
+(LEX_MAX_K = 1) so that enumeration can check every answer, ties above all."""
+
+from __future__ import annotations
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from host.gaits import TASKS, milp
+from tests.gaits.test_milp_lexicographic import WEIGHTS, agree, rewards_from
+from tests.gaits.test_milp_ties import test_milp_ranks_ties_like_enumeration
+
+
+@pytest.fixture
+def probing(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """No lexicographic solve; counts the calls of the probing phase two."""
+    monkeypatch.setattr(milp, "LEX_MAX_K", 1)
+    calls: list[int] = []
+    real = milp._least_key_probing
+
+    def spy(*a, **kw):
+        calls.append(1)
+        return real(*a, **kw)
+
+    monkeypatch.setattr(milp, "_least_key_probing", spy)
+    return calls
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[
+    HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
+@given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([1, 2, 4]),
+       st.sampled_from([1, 2, 40]))
+def test_probing_gives_enumerations_answer(probing: list[int], seed: int, m: int, lo: int,
+                                           depth: int) -> None:
+    """Small ranges tie a lot (and put roots above 0); depth 40 probes every position."""
+    r = rewards_from(seed, m, -lo, lo)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(milp, "PROBE_DEPTH", depth)
+        for task in TASKS:
+            agree(r, 1, task=task)
+        agree(r, 3, task="translate+x")
+        agree(r, 2, weights=WEIGHTS[seed % len(WEIGHTS)])
+    assert probing, "the probing phase two did not run"
+
+
+@pytest.mark.parametrize("top", [1, 3])
+def test_probing_on_the_tied_regression_instance(probing: list[int], top: int) -> None:
+    test_milp_ranks_ties_like_enumeration(top)
+    assert probing
