@@ -21,12 +21,15 @@ Model (maximise; self-loops are standing still and are left out):
   whole units), then phase two by probing (``_least_key_probing``): yes/no questions
   about circuits of cost C, each a solve of the cost under a cutoff at C with a few
   bounds fixed - a shorter one? a smaller root? then, position by position up to
-  PROBE_DEPTH + 1, with the arc to each smaller state j (an LP with the cuts so far
-  skips most j)? - so the canonical order's first states are proven; a tie search
-  (the proven first arcs fixed, the circuits found as no-goods) settles the rest. A
-  fixed arc cuts the tree down far more than one search for the least key under a
+  PROBE_DEPTH + 1, the states before it fixed, a smaller state there (the arcs to the
+  others fixed to 0)? - so the canonical order's first states are proven; a tie search
+  (the proven first arcs fixed, the circuits found as no-goods) settles the rest.
+  Fixed bounds cut the tree down far more than one search for the least key under a
   cost row (K = 64 seed 0: 16.9 s for that search, 4.5 s for the four probes it took;
-  K = 32 seed 0: the tie check 7.4 s before, 4.0 s with the second state fixed);
+  K = 32 seed 0: the tie check 7.4 s before, 4.0 s with the second state fixed). One
+  question per position rather than one per smaller state j (the arc to j fixed to 1,
+  an LP screen first): K = 32 seeds 0-7 after phase one 50.1 -> 39.0 s, K = 64 seed 0
+  26.5 -> 20.5 s (the screens' LPs were 5 s of it);
 * for K <= 16 with integral costs the first circuit comes instead from one
   lexicographic solve, W·cost - tie key with W > every key difference, cut off at a
   heuristic circuit (``host.gaits.heuristic``: cycle covers of linearised costs, then
@@ -113,10 +116,11 @@ LEX_MAX_K = 16  # the lexicographic first solve up to this K (measured slower at
 # 21.4/46.5 s -> 10.2/42.7 s; at K = 16 it was 3-10 % slower, so not there
 RELIABLE_MIN_K = 32
 LEX_MAX_OBJECTIVE = 1e7  # largest |W·cost| for the lexicographic solve
-# phase two probes the canonical order's states 2 .. PROBE_DEPTH + 1 (K = 32 seeds 0-7,
-# CPU s: the earlier key solve plus tie check 143 s in all; depth 1 131, 2 123, 3 118;
-# K = 64 seed 0: 34.5 -> 25.2 / 22.1 / 22.6)
-PROBE_DEPTH = 3
+# phase two probes the canonical order's states 2 .. PROBE_DEPTH + 1 (one probe per
+# smaller state, K = 32 seeds 0-7, CPU s: the earlier key solve plus tie check 143 s in
+# all; depth 1 131, 2 123, 3 118; one probe per position, K = 64 seed 0, wall s: depth
+# 1/2/3/5 23.0/20.9/18.6/22.1)
+PROBE_DEPTH = 3  # >= 1: the tie search fixes the second state (the tie key's last part)
 # HiGHS's own search heuristics (sub-MIPs, the feasibility jump) mostly cost time when
 # a cutoff is known: in the lexicographic solve (K <= 16), phase two and the tie search
 # (K = 32 seeds 0-3 phase two 0.44/0.08/1.08/0.50 s -> 0.18/0.07/0.78/0.24 s); phase one
@@ -623,7 +627,8 @@ def first_lexicographic(model: CycleModel, deadline: float):
     cost = exact_value(p, hc)
     known = [cy for cy in pool if abs(exact_value(p, cy) - cost) < 0.5]
     c = model.objective(model.arc_value())
-    model.separate_lp(c, deadline)
+    if not model.tie_mode:  # the tie search: MTZ rows and the cuts so far (K = 64 seed 0:
+        model.separate_lp(c, deadline)  # 15 LP rounds, 2.4 s, saved the MIP only 1.1 s)
     model.int_t = True
     w = float(k ** 3 + k ** 2)
     obj = w * c + model.tie_key_vector()
@@ -712,7 +717,8 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
     c = model.objective(model.arc_value(lam))
     model.unique = False
     model.s2_proven = False
-    model.separate_lp(c, deadline)
+    if not model.tie_mode:  # the tie search: MTZ rows and the cuts so far (K = 64 seed 0:
+        model.separate_lp(c, deadline)  # 15 LP rounds, 2.4 s, saved the MIP only 1.1 s)
     two_phase = model.integral_costs(c, lam)
     model.int_t = two_phase
     res, cycles = model.solve_mip(c, deadline, model.cutoff,
@@ -739,11 +745,12 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
     cyc's proven optimal cost C, one question at a time, each a solve of the cost itself
     (cost row C, so the first circuit found ends it) under a few fixed bounds: a circuit
     of cost C that is shorter? (repeated while one is found) with a smaller root? then,
-    for each second state j below the best one's, in increasing order: with the arc
-    root -> j? The first j that has one is the least; a j whose LP (with the cuts so far)
-    cannot reach C is skipped without a solve. Returns like ``best_cycle``; sets
-    ``model.s2_proven`` and ``model.prefix_proven`` (the tie search then fixes the arcs
-    of the proven first states)."""
+    position by position up to PROBE_DEPTH + 1, the first states of the best one fixed:
+    with a smaller state at this position (every arc from the state before to one at or
+    above the best one's fixed to 0)? The LP with the cuts so far answers many of these
+    without a solve. Returns like ``best_cycle``; sets ``model.s2_proven`` and
+    ``model.prefix_proven`` (the tie search then fixes the arcs of the proven first
+    states)."""
     p, k = model.p, model.k
     cost = exact_value(p, cyc)
     model.s2_proven = False
@@ -792,18 +799,19 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
         below = {model.iy + i: 0.0 for i in range(r0)}
         depth = 0
         for pos in range(1, min(PROBE_DEPTH, len(best) - 1) + 1):
-            prefix = set(best[:pos])
-            for j in range(r0 + 1, best[pos]):
-                if j in prefix:
-                    continue
-                if not proven or time.perf_counter() > deadline:
+            # one question per position: a circuit of cost C that goes from best[pos - 1]
+            # to a state below best[pos] (every arc to a state at or above it fixed to 0)
+            while proven and any(j not in best[:pos] for j in range(r0 + 1, best[pos])):
+                if time.perf_counter() > deadline:
                     proven = False
                     break
-                x = probe(same_length, {**fix, model.arc_index(best[pos - 1], j): 1.0},
-                          below, screen=True)
-                if x is not None:
-                    best = x
+                prev = best[pos - 1]
+                closed = {model.arc_index(prev, j): 0.0 for j in range(k)
+                          if j != prev and (j >= best[pos] or j <= r0)}
+                x = probe(same_length, fix, {**below, **closed}, screen=True)
+                if x is None:
                     break
+                best = x  # the same first pos states, a smaller one at pos: ask again
             if not proven:
                 break
             fix[model.arc_index(best[pos - 1], best[pos])] = 1.0
