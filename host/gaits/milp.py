@@ -168,8 +168,9 @@ class CycleModel:
         self.int_t = False  # the |J| variables t are integral (integral data)
         self.unique = False  # the lexicographic solve proved nothing ties with its circuit
         self.cost_proven_at: float | None = None  # perf_counter when an optimum was proven
-        self.s2_proven = False  # phase two proved the least second state (any root)
-        self.prefix_proven = 0  # ... and the arcs of the canonical order's first states
+        # phase two proved the canonical order's first this many arcs (0: not proven;
+        # from 1 on the least second state too, at any root)
+        self.prefix_proven = 0
 
     # ----------------------------------------------------------------- model
     def _base_constraints(self):
@@ -511,7 +512,7 @@ def solve_top(problem: Problem, n: int, time_limit: float | None) -> MilpOutcome
         if first is not None:  # no circuit ties with it in cost and key (when proven)
             (cyc, ok, g, status), first = first, None
             model.unique = ok
-            model.s2_proven = False
+            model.prefix_proven = 0
         else:
             cyc, ok, g, status = best_cycle(model, deadline)
         if cyc is None:
@@ -582,10 +583,9 @@ def _keep_ties(model: CycleModel, ref: tuple[tuple[int, ...], float],
         for j in range(s2 + 1, k):
             if j != r0:
                 model.ub_fix[model.arc_index(r0, j)] = 0.0
-        if model.s2_proven:  # phase two proved the first states: a tie shares them
-            ref = canonical(cyc)
-            for q in range(model.prefix_proven):
-                model.lb_fix[model.arc_index(ref[q], ref[q + 1])] = 1.0
+        order = canonical(cyc)  # the first states phase two proved: a tie shares them
+        for q in range(model.prefix_proven):
+            model.lb_fix[model.arc_index(order[q], order[q + 1])] = 1.0
         return
     floor = 0.0 if lam else value
     model.add_row(-c, floor - 1e-6 * max(1.0, abs(floor)), np.inf)
@@ -716,7 +716,7 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
     C + 1 cannot be pruned: measured slower."""
     c = model.objective(model.arc_value(lam))
     model.unique = False
-    model.s2_proven = False
+    model.prefix_proven = 0
     if not model.tie_mode:  # the tie search: MTZ rows and the cuts so far (K = 64 seed 0:
         model.separate_lp(c, deadline)  # 15 LP rounds, 2.4 s, saved the MIP only 1.1 s)
     two_phase = model.integral_costs(c, lam)
@@ -748,12 +748,10 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
     position by position up to PROBE_DEPTH + 1, the first states of the best one fixed:
     with a smaller state at this position (every arc from the state before to one at or
     above the best one's fixed to 0)? The LP with the cuts so far answers many of these
-    without a solve. Returns like ``best_cycle``; sets ``model.s2_proven`` and
-    ``model.prefix_proven`` (the tie search then fixes the arcs of the proven first
-    states)."""
+    without a solve. Returns like ``best_cycle``; sets ``model.prefix_proven`` (the tie
+    search then fixes the arcs of the proven first states)."""
     p, k = model.p, model.k
     cost = exact_value(p, cyc)
-    model.s2_proven = False
     base = len(model.extra)
     fixed = (dict(model.lb_fix), dict(model.ub_fix))
     model.add_row(-c, cost - 0.5, np.inf)  # for the LP screen (the solves: a cutoff)
@@ -816,7 +814,6 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
                 break
             fix[model.arc_index(best[pos - 1], best[pos])] = 1.0
             depth = pos
-        model.s2_proven = proven
         model.prefix_proven = depth if proven else 0
     finally:
         del model.extra[base:]
