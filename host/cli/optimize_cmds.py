@@ -21,6 +21,9 @@ examples:
 cost: desired motion minus the sum of |residual motions| (paper Eqs. S_x, S_±θ), e.g.
 translate+x = J_x - (|J_y| + |J_θ|). --weights: AXIS=W terms; W > 0 desired motion,
 W < 0 penalised |residual|, --weights=-x=1,... desired motion along -x.
+
+On a terminal, a status line on stderr shows what the MILP is doing (the best cost, the
+tie-break, the next of --top N) and the time so far; stdout holds only the answer.
 """
 
 
@@ -58,10 +61,12 @@ def run(args: argparse.Namespace) -> int:
                          "give --weights alone for one custom task")
     tasks = list(TASKS) if args.task == "all" else [args.task]
     results = {}
-    for t in tasks:
-        results[t] = optimize(rewards, task=t, top=args.top, method=args.method,
-                              time_limit=args.time_limit, weights=args.weights,
-                              per_second=args.per_second, risk=args.risk, max_std=args.max_std)
+    with SolveStatus() as status:
+        for t in tasks:
+            results[t] = optimize(rewards, task=t, top=args.top, method=args.method,
+                                  time_limit=args.time_limit, weights=args.weights,
+                                  per_second=args.per_second, risk=args.risk,
+                                  max_std=args.max_std, progress=status.line(t))
     if args.json:
         out = {t: r.to_json() for t, r in results.items()} if args.task == "all" \
             else next(iter(results.values())).to_json()
@@ -70,6 +75,40 @@ def run(args: argparse.Namespace) -> int:
     for r in results.values():
         _print_result(r, rewards.units)
     return 0
+
+
+class SolveStatus:
+    """A status line on stderr (spinner, what the MILP is doing, time so far) while a
+    solve runs, when stderr is a terminal; it starts with the first line the solver
+    sends (enumeration sends none) and is cleared at the end, so stdout stays clean."""
+
+    def __init__(self) -> None:
+        from rich.console import Console
+
+        self.console = Console(stderr=True)
+        self.bar = None
+        self.task = None
+
+    def __enter__(self) -> SolveStatus:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        if self.bar is not None:
+            self.bar.stop()
+
+    def line(self, task: str):
+        def update(text: str) -> None:
+            if not self.console.is_terminal:
+                return
+            if self.bar is None:
+                from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+                self.bar = Progress(SpinnerColumn(), TextColumn("{task.description}"),
+                                    TimeElapsedColumn(), console=self.console, transient=True)
+                self.task = self.bar.add_task("", total=None)
+                self.bar.start()
+            self.bar.update(self.task, description=f"{task} (MILP): {text}")
+        return update
 
 
 def _print_result(res: OptimizeResult, units: dict[str, str]) -> None:

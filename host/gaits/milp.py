@@ -96,6 +96,7 @@ from __future__ import annotations
 import math
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -168,6 +169,7 @@ class CycleModel:
         self.int_t = False  # the |J| variables t are integral (integral data)
         self.unique = False  # the lexicographic solve proved nothing ties with its circuit
         self.cost_proven_at: float | None = None  # perf_counter when an optimum was proven
+        self.progress: Progress = _quiet  # what the solve is doing, for a status line
         # phase two proved the canonical order's first this many arcs (0: not proven;
         # from 1 on the least second state too, at any root)
         self.prefix_proven = 0
@@ -491,15 +493,20 @@ def true_value(problem: Problem, cycle: tuple[int, ...]) -> float:
         return float(problem.value(J[None], np.array([V]), None if D is None else np.array([D]))[0])
 
 
-def solve_top(problem: Problem, n: int, time_limit: float | None) -> MilpOutcome:
-    """The n best distinct circuits (plus ties with the n-th), best first."""
+def solve_top(problem: Problem, n: int, time_limit: float | None,
+              progress: Progress | None = None) -> MilpOutcome:
+    """The n best distinct circuits (plus ties with the n-th), best first. ``progress``
+    gets a line on what the solve is doing each time that changes."""
+    progress = progress or _quiet
     if problem.objective.risk:
         from host.gaits.risk import solve_top_risk
 
-        return solve_top_risk(problem, n, time_limit)
+        return solve_top_risk(problem, n, time_limit, progress)
     t0 = time.perf_counter()
     deadline = t0 + (time_limit if time_limit is not None else 1e9)
     model = CycleModel(problem, mtz=True)
+    model.progress = progress
+    progress(f"K = {problem.k}: the best cost")
     if problem.objective.max_std is not None:
         model.add_extra(problem.var[model.ai, model.aj], -np.inf,
                         problem.objective.max_std ** 2 + 1e-9)
@@ -540,6 +547,8 @@ def solve_top(problem: Problem, n: int, time_limit: float | None) -> MilpOutcome
             break  # phase two proved that nothing ties with the n-th in cost and key
         if len(found) == n:  # only ties are still of interest: cap the search there
             _keep_ties(model, found[n - 1], found)
+        progress(f"{len(found)} of {n} gaits: the next best" if len(found) < n
+                 else f"the tie search at cost {found[n - 1][1]:g} ({len(found)} found)")
     stats = {"solves": model.solves, "lp_solves": model.lp_solves, "cuts": len(model.cuts),
              "seconds": time.perf_counter() - t0, "first_seconds": first_s,
              "tie_break_proven": not tie_capped, "ties_found": len(found),
@@ -731,6 +740,8 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
         if proven and model.cost_proven_at is None:
             model.cost_proven_at = time.perf_counter()
         if proven and two_phase and not model.tie_mode:
+            model.progress(f"cost {exact_value(model.p, cycles[0]):g} proven optimal: "
+                           "the tie-break")
             return _least_key_probing(model, c, cycles[0], deadline)
         return cycles[0], proven, 0.0 if proven else _gap(res), "ok"
     # time limit with a multi-cycle solution: every cycle alone is feasible, keep the best
@@ -848,7 +859,15 @@ def _dinkelbach(model: CycleModel, deadline: float):
         if lam is not None and num - lam * D <= 1e-9 * max(1.0, abs(num)):
             return cyc, True, 0.0, "ok"
         lam = num / D
+        model.progress(f"per second: {lam:.4g} per s reached, is there more?")
     return best, False, None, "ok"
 
 
-__all__ = ["CycleModel", "MilpOutcome", "solve_top"]
+Progress = Callable[[str], None]
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+__all__ = ["CycleModel", "MilpOutcome", "Progress", "solve_top"]

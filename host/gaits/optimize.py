@@ -10,6 +10,7 @@ rotated to start at its smallest state index, compared lexicographically).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -34,8 +35,10 @@ def resolve_task(task: str, weights: str | dict[str, float] | None) -> Task:
 def optimize(rewards: Rewards, task: str = "translate+x", top: int = 5, method: str = "auto",
              time_limit: float | None = None, weights: str | dict[str, float] | None = None,
              per_second: bool = False, risk: float = 0.0,
-             max_std: float | None = None) -> OptimizeResult:
-    """The best gait for ``task`` and the ``top`` best distinct gaits, ranked."""
+             max_std: float | None = None,
+             progress: Callable[[str], None] | None = None) -> OptimizeResult:
+    """The best gait for ``task`` and the ``top`` best distinct gaits, ranked.
+    ``progress`` gets a line whenever the MILP moves on (enumeration is quick: none)."""
     _check_args(top, method, time_limit)
     objective = Objective(resolve_task(task, weights), float(risk), max_std, per_second)
     problem = build_problem(rewards, objective)
@@ -49,7 +52,7 @@ def optimize(rewards: Rewards, task: str = "translate+x", top: int = 5, method: 
         gaits, productive, optimal, gap, stats = _by_enumeration(rewards, problem, top)
         cands = [g.indices for g in gaits]
     else:
-        cands, productive, optimal, gap, stats = _by_milp(problem, top, time_limit)
+        cands, productive, optimal, gap, stats = _by_milp(problem, top, time_limit, progress)
         gaits = [_gait(rewards, problem, c) for c in cands]
     ranked = rank(gaits)
     _add_se2(problem, ranked)
@@ -107,10 +110,11 @@ def _by_enumeration(rewards: Rewards, problem: Problem, n: int):
     return gaits, scored.productive, True, 0.0, {"circuits_scored": len(scored.cset)}
 
 
-def _by_milp(problem: Problem, n: int, time_limit: float | None):
+def _by_milp(problem: Problem, n: int, time_limit: float | None,
+             progress: Callable[[str], None] | None):
     from host.gaits import milp
 
-    out = milp.solve_top(problem, n, time_limit)
+    out = milp.solve_top(problem, n, time_limit, progress)
     if not out.cycles and problem.objective.max_std is not None and out.infeasible:
         raise _infeasible(problem)
     return out.cycles, None, out.optimal, out.gap, out.stats

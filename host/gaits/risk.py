@@ -14,6 +14,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -23,7 +24,8 @@ TOL = 1e-7
 MAX_SOLVES = 200
 
 
-def solve_top_risk(problem: Problem, n: int, time_limit: float | None):
+def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
+                   progress: Callable[[str], None]):
     from host.gaits.milp import MilpOutcome, true_value
 
     t0 = time.perf_counter()
@@ -31,6 +33,7 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None):
     found: list[tuple[int, ...]] = []
     optimal, gap, solves = True, 0.0, 0
     for _ in range(n):
+        progress(f"mean - {problem.objective.risk:g}·std: gait {len(found) + 1} of {n}")
         cyc, ok, g, used = _best(problem, found, deadline)
         solves += used
         if cyc is None:
