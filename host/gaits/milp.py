@@ -513,7 +513,8 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
     found: list[tuple[tuple[int, ...], float]] = []
     optimal, gap, infeasible = True, 0.0, False
     first_s = None
-    tie_capped = False
+    tie_capped = False  # MAX_TIES ties found: the order among more is not proven
+    order_limit = False  # the time ran out after the n-th cost was proven (its order not)
     first = first_lexicographic(model, deadline) if lexicographic_ok(model) else None
     while True:
         if first is not None:  # no circuit ties with it in cost and key (when proven)
@@ -524,11 +525,14 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
             cyc, ok, g, status = best_cycle(model, deadline)
         if cyc is None:
             infeasible = status == "infeasible" and not found
-            if status == "limit":
+            if status == "limit" and len(found) >= n:
+                order_limit = True  # in the tie search: the n costs are proven
+            elif status == "limit":
                 optimal = False
                 gap = None if gap is None else max(gap, g if g is not None else math.inf)
             break
-        if not ok:
+        tie = len(found) >= n  # a circuit of the n-th's cost: even unproven, a real tie
+        if not ok and not tie:
             optimal = False
             gap = g if g is not None else None
         val = true_value(problem, cyc)
@@ -536,6 +540,11 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
         if len(found) == 1:
             first_s = time.perf_counter() - t0
         model.no_good(cyc)
+        if status == "order_limit" or (tie and not ok):
+            order_limit = True  # phase two or the tie search ran out of time
+            if len(found) < n:
+                optimal, gap = False, None  # the gaits after this one were not searched
+            break
         if not ok:
             break
         if len(found) >= n and not ties(found[n - 1][1], val):
@@ -551,7 +560,8 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
                  else f"the tie search at cost {found[n - 1][1]:g} ({len(found)} found)")
     stats = {"solves": model.solves, "lp_solves": model.lp_solves, "cuts": len(model.cuts),
              "seconds": time.perf_counter() - t0, "first_seconds": first_s,
-             "tie_break_proven": not tie_capped, "ties_found": len(found),
+             "tie_break_proven": not (tie_capped or order_limit),
+             "tie_break_limit": order_limit, "ties_found": len(found),
              # the first optimum's cost proven (before phase two and the tie search)
              "cost_seconds": None if model.cost_proven_at is None
              else model.cost_proven_at - t0}
@@ -759,8 +769,10 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
     position by position up to PROBE_DEPTH + 1, the first states of the best one fixed:
     with a smaller state at this position (every arc from the state before to one at or
     above the best one's fixed to 0)? The LP with the cuts so far answers many of these
-    without a solve. Returns like ``best_cycle``; sets ``model.prefix_proven`` (the tie
-    search then fixes the arcs of the proven first states)."""
+    without a solve. Returns like ``best_cycle`` (proven: the cost is; status
+    "order_limit" when the time ran out before the order was); sets
+    ``model.prefix_proven`` (the tie search then fixes the arcs of the proven first
+    states)."""
     p, k = model.p, model.k
     cost = exact_value(p, cyc)
     base = len(model.extra)
@@ -829,7 +841,7 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
     finally:
         del model.extra[base:]
         model.lb_fix, model.ub_fix = fixed
-    return best, proven, 0.0, "ok"
+    return best, True, 0.0, "ok" if proven else "order_limit"  # the cost is proven
 
 
 def _gap(res) -> float | None:

@@ -180,7 +180,10 @@ def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> 
     lines.append(f"Best: {' -> '.join(b.states)} -> {b.states[0]}, cost {b.cost:.4g} "
                  f"(J_x {b.J['x']:.4g}, J_y {b.J['y']:.4g}, J_θ {b.J['theta']:.4g}).")
     tied = [g for g in ranked[1:] if abs(g.cost - b.cost) <= TIE_TOL * max(1.0, abs(b.cost))]
-    if res.stats.get("tie_break_proven") is False:
+    if res.stats.get("tie_break_limit"):
+        lines.append("The cost is proven optimal, but the time limit ran out in the tie-break: "
+                     "among the gaits of that cost, the canonical order is not proven.")
+    elif res.stats.get("tie_break_proven") is False:
         n = res.stats.get("ties_found", "many")
         lines.append(f"At least {n} circuits tie at that cost: the cost is proven, the "
                      f"canonical order was only checked among those {n}.")

@@ -76,8 +76,9 @@ class OptimizeResult:
             "method": self.method,
             "optimal": self.optimal,
             "gap": self.gap,
-            # false only when more circuits tie at the proven cost than the MILP's tie
-            # search collects: the cost is proven, the canonical order among the ties not
+            # false when more circuits tie at the proven cost than the MILP's tie search
+            # collects, or the time limit came after the cost was proven: the cost is
+            # proven, the canonical order among the gaits of that cost not
             "tie_break_proven": bool(self.stats.get("tie_break_proven", True)),
         }
 

@@ -3,6 +3,8 @@ cost is still proven but the canonical order is not, and the answer says so."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,7 @@ import host.gaits.milp as milp
 from host.gaits import optimize
 from host.rewards import Rewards
 from host.states import all_states
+from host.synthetic import random_rewards
 
 
 def _all_tied(k: int = 9, m: int = 2, p: int = 3) -> Rewards:
@@ -37,3 +40,44 @@ def test_an_uncapped_tie_search_is_proven_in_json() -> None:
     assert d["optimal"] is True and d["tie_break_proven"] is True
     assert d["best"]["states"] == list(r.states)
 
+
+
+def _limit_after_the_cost(monkeypatch: pytest.MonkeyPatch, where: str) -> None:
+    """Every HiGHS solve after the cost is proven (``where`` = "probe": phase two and
+    on; "tie": the tie search only) ends as at a time limit: no circuit, status 1."""
+    real = milp.CycleModel.solve_mip
+
+    def limited(self, c, deadline, cutoff=None, exact=False, options=None):
+        hit = self.tie_mode if where == "tie" else self.cost_proven_at is not None
+        if hit:
+            res, _ = real(self, c, time.perf_counter() + 1e3, cutoff, exact, options)
+            res.x, res.status = None, 1
+            return res, []
+        return real(self, c, deadline, cutoff, exact, options)
+
+    monkeypatch.setattr(milp.CycleModel, "solve_mip", limited)
+
+
+@pytest.mark.parametrize("where", ["probe", "tie"])
+def test_time_limit_after_the_cost_keeps_the_cost_proven(
+        monkeypatch: pytest.MonkeyPatch, where: str) -> None:
+    """The cost was proven before the time ran out: optimal, gap 0, the optimum's cost,
+    and only the tie-break unproven (it said optimal false, gap inf, at K = 64 seed 3)."""
+    monkeypatch.setattr(milp, "LEX_MAX_K", 1)  # phase one, probing, the tie search
+    r = random_rewards(3, 2, seed=1, low=-1, high=1)  # K = 8, many ties
+    best = optimize(r, "translate+x", top=1, method="enumerate").best.cost
+    _limit_after_the_cost(monkeypatch, where)
+    res = optimize(r, "translate+x", top=1, method="milp")
+    assert res.optimal and res.gap == 0.0 and res.best.cost == best
+    assert res.stats["tie_break_limit"] is True
+    d = res.to_json()
+    assert d["optimal"] is True and d["tie_break_proven"] is False
+    assert any("time limit ran out in the tie-break" in ln for ln in res.reasoning)
+
+
+def test_time_limit_before_the_top_n_are_found_is_not_optimal(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(milp, "LEX_MAX_K", 1)
+    _limit_after_the_cost(monkeypatch, "probe")
+    res = optimize(random_rewards(3, 2, seed=1), "translate+x", top=3, method="milp")
+    assert not res.optimal and len(res.ranked) == 1
