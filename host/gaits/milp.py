@@ -22,10 +22,14 @@ Model (maximise; self-loops are standing still and are left out):
   about circuits of cost C, each a solve of the cost under a cutoff at C with a few
   bounds fixed - a shorter one? a smaller root? then, position by position up to
   PROBE_DEPTH + 1, the states before it fixed, a smaller state there (the arcs to the
-  others fixed to 0)? - so the canonical order's first states are proven; a tie search
-  (the proven first arcs fixed, the circuits found as no-goods) settles the rest.
-  Fixed bounds cut the tree down far more than one search for the least key under a
-  cost row (K = 64 seed 0: 16.9 s for that search, 4.5 s for the four probes it took;
+  others fixed to 0)? - so the canonical order's first states are proven; then a tie
+  check (another circuit of cost C with those first states?) ends it, or, when it finds
+  one, the probes go PROBE_DEPTH positions further (K = 64 seed 3: the tie search,
+  which collected the ties one by one with no-goods at 20-70 s each, had not finished
+  in 240 s; the deeper probes prove the order in 151 s; K = 32 seeds 0-7 after phase
+  one 39.0 -> 31.8 s, the check without the tie search's LP rounds). Fixed bounds
+  cut the tree down far more than one search for the least key under a cost row
+  (K = 64 seed 0: 16.9 s for that search, 4.5 s for the four probes it took;
   K = 32 seed 0: the tie check 7.4 s before, 4.0 s with the second state fixed). One
   question per position rather than one per smaller state j (the arc to j fixed to 1,
   an LP screen first): K = 32 seeds 0-7 after phase one 50.1 -> 39.0 s, K = 64 seed 0
@@ -167,12 +171,12 @@ class CycleModel:
         self.cutoff: float | None = None  # cost a solution must reach (tie search)
         self.tie_mode = False  # length, first state (and second) fixed by the tie search
         self.int_t = False  # the |J| variables t are integral (integral data)
-        self.unique = False  # the lexicographic solve proved nothing ties with its circuit
+        # phase two (the lexicographic solve or probing) proved the last circuit the first
+        # of its cost in the canonical order: no tie search needed
+        self.unique = False
         self.cost_proven_at: float | None = None  # perf_counter when an optimum was proven
         self.progress: Progress = _quiet  # what the solve is doing, for a status line
-        # phase two proved the canonical order's first this many arcs (0: not proven;
-        # from 1 on the least second state too, at any root)
-        self.prefix_proven = 0
+        self.probe_ties: list[tuple[int, ...]] = []  # ties phase two met (when unique)
 
     # ----------------------------------------------------------------- model
     def _base_constraints(self):
@@ -520,7 +524,7 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
         if first is not None:  # no circuit ties with it in cost and key (when proven)
             (cyc, ok, g, status), first = first, None
             model.unique = ok
-            model.prefix_proven = 0
+            model.probe_ties = []
         else:
             cyc, ok, g, status = best_cycle(model, deadline)
         if cyc is None:
@@ -553,7 +557,8 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
             tie_capped = True  # the cost is proven, the order among these ties is not
             break
         if len(found) == n and model.unique and not model.tie_mode:
-            break  # phase two proved that nothing ties with the n-th in cost and key
+            found += [(t, true_value(problem, t)) for t in model.probe_ties]
+            break  # phase two proved the n-th first in the canonical order of its cost
         if len(found) == n:  # only ties are still of interest: cap the search there
             _keep_ties(model, found[n - 1], found)
         progress(f"{len(found)} of {n} gaits: the next best" if len(found) < n
@@ -602,9 +607,6 @@ def _keep_ties(model: CycleModel, ref: tuple[tuple[int, ...], float],
         for j in range(s2 + 1, k):
             if j != r0:
                 model.ub_fix[model.arc_index(r0, j)] = 0.0
-        order = canonical(cyc)  # the first states phase two proved: a tie shares them
-        for q in range(model.prefix_proven):
-            model.lb_fix[model.arc_index(order[q], order[q + 1])] = 1.0
         return
     floor = 0.0 if lam else value
     model.add_row(-c, floor - 1e-6 * max(1.0, abs(floor)), np.inf)
@@ -735,7 +737,7 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
     C + 1 cannot be pruned: measured slower."""
     c = model.objective(model.arc_value(lam))
     model.unique = False
-    model.prefix_proven = 0
+    model.probe_ties = []
     if not model.tie_mode:  # the tie search: MTZ rows and the cuts so far (K = 64 seed 0:
         model.separate_lp(c, deadline)  # 15 LP rounds, 2.4 s, saved the MIP only 1.1 s)
     two_phase = model.integral_costs(c, lam)
@@ -769,10 +771,11 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
     position by position up to PROBE_DEPTH + 1, the first states of the best one fixed:
     with a smaller state at this position (every arc from the state before to one at or
     above the best one's fixed to 0)? The LP with the cuts so far answers many of these
-    without a solve. Returns like ``best_cycle`` (proven: the cost is; status
-    "order_limit" when the time ran out before the order was); sets
-    ``model.prefix_proven`` (the tie search then fixes the arcs of the proven first
-    states)."""
+    without a solve. Then the tie check: another circuit of cost C with those first
+    states? None: the best one is the first in the canonical order (``model.unique``).
+    One (a tie, kept in ``model.probe_ties`` unless it comes first): probe PROBE_DEPTH
+    positions further and check again. Returns like ``best_cycle`` (proven: the cost is;
+    status "order_limit" when the time ran out before the order was)."""
     p, k = model.p, model.k
     cost = exact_value(p, cyc)
     base = len(model.extra)
@@ -818,26 +821,47 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
         r0 = best[0]
         fix = {model.iz + r0: 1.0}
         below = {model.iy + i: 0.0 for i in range(r0)}
-        depth = 0
-        for pos in range(1, min(PROBE_DEPTH, len(best) - 1) + 1):
-            # one question per position: a circuit of cost C that goes from best[pos - 1]
-            # to a state below best[pos] (every arc to a state at or above it fixed to 0)
-            while proven and any(j not in best[:pos] for j in range(r0 + 1, best[pos])):
-                if time.perf_counter() > deadline:
-                    proven = False
+        depth, limit, seen = 0, PROBE_DEPTH, []
+        while proven:
+            for pos in range(depth + 1, min(limit, len(best) - 1) + 1):
+                # one question per position: a circuit of cost C from best[pos - 1] to a
+                # state below best[pos] (every arc to a state at or above it fixed to 0)
+                while proven and any(j not in best[:pos] for j in range(r0 + 1, best[pos])):
+                    if time.perf_counter() > deadline:
+                        proven = False
+                        break
+                    prev = best[pos - 1]
+                    closed = {model.arc_index(prev, j): 0.0 for j in range(k)
+                              if j != prev and (j >= best[pos] or j <= r0)}
+                    x = probe(same_length, fix, {**below, **closed}, screen=True)
+                    if x is None:
+                        break
+                    best = x  # the same first pos states, a smaller one at pos: ask again
+                if not proven:
                     break
-                prev = best[pos - 1]
-                closed = {model.arc_index(prev, j): 0.0 for j in range(k)
-                          if j != prev and (j >= best[pos] or j <= r0)}
-                x = probe(same_length, fix, {**below, **closed}, screen=True)
-                if x is None:
-                    break
-                best = x  # the same first pos states, a smaller one at pos: ask again
-            if not proven:
+                fix[model.arc_index(best[pos - 1], best[pos])] = 1.0
+                depth = pos
+            if not proven or depth >= len(best) - 1:
+                model.unique = proven  # every state proven: nothing else is this circuit
                 break
-            fix[model.arc_index(best[pos - 1], best[pos])] = 1.0
-            depth = pos
-        model.prefix_proven = depth if proven else 0
+            # the tie check: another circuit of cost C with these first states? If none,
+            # best is the first in the canonical order; else probe PROBE_DEPTH further
+            model.progress(f"cost {cost:g}, the tie-break: the first {depth + 1} states "
+                           "proven, any tie with them?")
+            n0 = len(model.extra)
+            for t in (best, *seen):
+                model.no_good(t)
+            try:
+                x = probe(same_length, fix, below, screen=True)
+            finally:
+                del model.extra[n0:]
+            if x is None:
+                model.unique = proven
+                break
+            best, x = min(best, x), max(best, x)  # same length and first states
+            seen.append(x)
+            limit = depth + PROBE_DEPTH
+        model.probe_ties = [t for t in seen if t != best] if model.unique else []
     finally:
         del model.extra[base:]
         model.lb_fix, model.ub_fix = fixed

@@ -5,11 +5,14 @@ time, then the tie search with the proven prefix fixed. Forced here at small K
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from host.gaits import TASKS, milp
+from host.gaits import TASKS, milp, optimize
+from host.rewards import Rewards
+from host.states import all_states
 from tests.gaits.test_milp_lexicographic import WEIGHTS, agree, rewards_from
 from tests.gaits.test_milp_ties import test_milp_ranks_ties_like_enumeration
 
@@ -50,3 +53,20 @@ def test_probing_gives_enumerations_answer(probing: list[int], seed: int, m: int
 def test_probing_on_the_tied_regression_instance(probing: list[int], top: int) -> None:
     test_milp_ranks_ties_like_enumeration(top)
     assert probing
+
+
+def test_all_tied_deepens_to_the_first_circuit(probing: list[int],
+                                               monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every transition +1 on x (integral): all 5040 Hamiltonian circuits of K = 8 tie at
+    cost 8, so each tie check finds another and the probes go one state deeper each time
+    (PROBE_DEPTH = 1), down to the canonical first: the states in order."""
+    monkeypatch.setattr(milp, "PROBE_DEPTH", 1)
+    k = 8
+    T = {"Tx": np.ones((k, k)) - np.eye(k), "Ty": np.zeros((k, k)),
+         "Ttheta": np.zeros((k, k))}
+    r = Rewards(3, 2, all_states(3, 2), T)
+    res = optimize(r, "translate+x", top=1, method="milp")
+    assert res.optimal and res.stats["tie_break_proven"] and res.best.cost == 8
+    assert res.best.states == list(r.states)
+    assert res.best.states == optimize(r, "translate+x", top=1, method="enumerate").best.states
+    assert len(res.ranked) == 1 and res.stats["ties_found"] >= 2  # the ties it met

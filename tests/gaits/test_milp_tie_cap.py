@@ -42,14 +42,13 @@ def test_an_uncapped_tie_search_is_proven_in_json() -> None:
 
 
 
-def _limit_after_the_cost(monkeypatch: pytest.MonkeyPatch, where: str) -> None:
-    """Every HiGHS solve after the cost is proven (``where`` = "probe": phase two and
-    on; "tie": the tie search only) ends as at a time limit: no circuit, status 1."""
+def _limit_after_the_cost(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every HiGHS solve after the cost is proven (phase two's probes, the tie search)
+    ends as at a time limit: no circuit, status 1."""
     real = milp.CycleModel.solve_mip
 
     def limited(self, c, deadline, cutoff=None, exact=False, options=None):
-        hit = self.tie_mode if where == "tie" else self.cost_proven_at is not None
-        if hit:
+        if self.cost_proven_at is not None:
             res, _ = real(self, c, time.perf_counter() + 1e3, cutoff, exact, options)
             res.x, res.status = None, 1
             return res, []
@@ -58,17 +57,20 @@ def _limit_after_the_cost(monkeypatch: pytest.MonkeyPatch, where: str) -> None:
     monkeypatch.setattr(milp.CycleModel, "solve_mip", limited)
 
 
-@pytest.mark.parametrize("where", ["probe", "tie"])
+@pytest.mark.parametrize("where", ["probing", "tie search"])
 def test_time_limit_after_the_cost_keeps_the_cost_proven(
         monkeypatch: pytest.MonkeyPatch, where: str) -> None:
     """The cost was proven before the time ran out: optimal, gap 0, the optimum's cost,
-    and only the tie-break unproven (it said optimal false, gap inf, at K = 64 seed 3)."""
-    monkeypatch.setattr(milp, "LEX_MAX_K", 1)  # phase one, probing, the tie search
-    r = random_rewards(3, 2, seed=1, low=-1, high=1)  # K = 8, many ties
+    and only the tie-break unproven (it said optimal false, gap inf, at K = 64 seed 3).
+    Integral costs go to phase two's probes; the all-tied non-integral ones (K = 4, six
+    tied circuits) to the tie search."""
+    monkeypatch.setattr(milp, "LEX_MAX_K", 1)  # no lexicographic solve
+    r = random_rewards(3, 2, seed=1, low=-1, high=1) if where == "probing" \
+        else _all_tied(4, 2, 2)
     best = optimize(r, "translate+x", top=1, method="enumerate").best.cost
-    _limit_after_the_cost(monkeypatch, where)
+    _limit_after_the_cost(monkeypatch)
     res = optimize(r, "translate+x", top=1, method="milp")
-    assert res.optimal and res.gap == 0.0 and res.best.cost == best
+    assert res.optimal and res.gap == 0.0 and res.best.cost == pytest.approx(best)
     assert res.stats["tie_break_limit"] is True
     d = res.to_json()
     assert d["optimal"] is True and d["tie_break_proven"] is False
@@ -78,6 +80,6 @@ def test_time_limit_after_the_cost_keeps_the_cost_proven(
 def test_time_limit_before_the_top_n_are_found_is_not_optimal(
         monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(milp, "LEX_MAX_K", 1)
-    _limit_after_the_cost(monkeypatch, "probe")
+    _limit_after_the_cost(monkeypatch)
     res = optimize(random_rewards(3, 2, seed=1), "translate+x", top=3, method="milp")
     assert not res.optimal and len(res.ranked) == 1
