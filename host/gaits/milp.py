@@ -125,7 +125,7 @@ LEX_MAX_OBJECTIVE = 1e7  # largest |W·cost| for the lexicographic solve
 # smaller state, K = 32 seeds 0-7, CPU s: the earlier key solve plus tie check 143 s in
 # all; depth 1 131, 2 123, 3 118; one probe per position, K = 64 seed 0, wall s: depth
 # 1/2/3/5 23.0/20.9/18.6/22.1)
-PROBE_DEPTH = 3  # >= 1: the tie search fixes the second state (the tie key's last part)
+PROBE_DEPTH = 3  # >= 1: after a tie check finds a tie, the probes must go deeper
 # HiGHS's own search heuristics (sub-MIPs, the feasibility jump) mostly cost time when
 # a cutoff is known: in the lexicographic solve (K <= 16), phase two and the tie search
 # (K = 32 seeds 0-3 phase two 0.44/0.08/1.08/0.50 s -> 0.18/0.07/0.78/0.24 s); phase one
@@ -290,6 +290,12 @@ class CycleModel:
         for i, j in arcs_of(cycle):
             coef[self.arc_index(i, j)] = 1.0
         self.add_extra(coef, -np.inf, len(cycle) - 1.0)
+
+    def length_row(self) -> np.ndarray:
+        """Row of the circuit's length (its number of arcs)."""
+        row = np.zeros(self.nv)
+        row[: self.na] = 1.0
+        return row
 
     def arc_index(self, i: int, j: int) -> int:
         return i * (self.k - 1) + (j if j < i else j - 1)
@@ -648,8 +654,7 @@ def first_lexicographic(model: CycleModel, deadline: float):
     cost = exact_value(p, hc)
     known = [cy for cy in pool if abs(exact_value(p, cy) - cost) < 0.5]
     c = model.objective(model.arc_value())
-    if not model.tie_mode:  # the tie search: MTZ rows and the cuts so far (K = 64 seed 0:
-        model.separate_lp(c, deadline)  # 15 LP rounds, 2.4 s, saved the MIP only 1.1 s)
+    model.separate_lp(c, deadline)
     model.int_t = True
     w = float(k ** 3 + k ** 2)
     obj = w * c + model.tie_key_vector()
@@ -706,9 +711,7 @@ def _fix_key(model: CycleModel, cyc: tuple[int, ...]) -> None:
         model.ub_fix[model.iz + i] = 0.0
     if r0 == 0:
         model.lb_fix[model.arc_index(0, ref[1])] = 1.0
-    length = np.zeros(model.nv)
-    length[: model.na] = 1.0
-    model.add_row(length, len(ref), len(ref))
+    model.add_row(model.length_row(), len(ref), len(ref))
 
 
 def _lex_gap(res, w: float, cost: float) -> float | None:
@@ -738,8 +741,9 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
     c = model.objective(model.arc_value(lam))
     model.unique = False
     model.probe_ties = []
-    if not model.tie_mode:  # the tie search: MTZ rows and the cuts so far (K = 64 seed 0:
-        model.separate_lp(c, deadline)  # 15 LP rounds, 2.4 s, saved the MIP only 1.1 s)
+    if not model.tie_mode:  # the tie search: MTZ rows and the cuts so far (measured when
+        model.separate_lp(c, deadline)  # it followed the probes, K = 64 seed 0: 15 LP
+        # rounds, 2.4 s, saved its MIP only 1.1 s)
     two_phase = model.integral_costs(c, lam)
     model.int_t = two_phase
     res, cycles = model.solve_mip(c, deadline, model.cutoff,
@@ -781,8 +785,7 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
     base = len(model.extra)
     fixed = (dict(model.lb_fix), dict(model.ub_fix))
     model.add_row(-c, cost - 0.5, np.inf)  # for the LP screen (the solves: a cutoff)
-    length = np.zeros(model.nv)
-    length[: model.na] = 1.0
+    length = model.length_row()
     best, proven = canonical(cyc), True
 
     def probe(rows, lb, ub, screen=False):

@@ -10,7 +10,7 @@ rotated to start at its smallest state index, compared lexicographically).
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -24,6 +24,9 @@ from host.gaits.tasks import AXES, Task, get_task, parse_weights
 from host.rewards import Rewards
 from host.states import check_state, state_index
 
+if TYPE_CHECKING:
+    from host.gaits.milp import Progress
+
 AUTO_ENUMERATE_MAX_K = 8
 METHODS = ("auto", "enumerate", "milp")
 
@@ -36,7 +39,7 @@ def optimize(rewards: Rewards, task: str = "translate+x", top: int = 5, method: 
              time_limit: float | None = None, weights: str | dict[str, float] | None = None,
              per_second: bool = False, risk: float = 0.0,
              max_std: float | None = None,
-             progress: Callable[[str], None] | None = None) -> OptimizeResult:
+             progress: Progress | None = None) -> OptimizeResult:
     """The best gait for ``task`` and the ``top`` best distinct gaits, ranked.
     ``progress`` gets a line whenever the MILP moves on (enumeration is quick: none)."""
     _check_args(top, method, time_limit)
@@ -111,7 +114,7 @@ def _by_enumeration(rewards: Rewards, problem: Problem, n: int):
 
 
 def _by_milp(problem: Problem, n: int, time_limit: float | None,
-             progress: Callable[[str], None] | None):
+             progress: Progress | None):
     from host.gaits import milp
 
     out = milp.solve_top(problem, n, time_limit, progress)

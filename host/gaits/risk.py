@@ -14,18 +14,21 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from host.gaits.objective import Problem
+
+if TYPE_CHECKING:
+    from host.gaits.milp import Progress
 
 TOL = 1e-7
 MAX_SOLVES = 200
 
 
 def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
-                   progress: Callable[[str], None]):
+                   progress: Progress):
     from host.gaits.milp import MilpOutcome, true_value
 
     t0 = time.perf_counter()
