@@ -18,7 +18,10 @@ Model (maximise; self-loops are standing still and are left out):
 * rooted MTZ order rows as well (u_j >= u_i + 1 - K(1 - x_ij) - K z_j), so that HiGHS's
   integer solutions are single circuits and no solve has to be repeated;
 * with integral costs, two phases: the best cost C (t integral too, so HiGHS prunes by
-  whole units), then phase two by probing (``_least_key_probing``): yes/no questions
+  whole units; above K = 16 narrowed by the root LP, ``host.gaits.narrowing``: the
+  Hamiltonian circuits first, or at K >= 48 levels L = floor(LP bound), ... each one
+  solve with the arcs fixed that no circuit of cost >= L can use), then phase two by
+  probing (``_least_key_probing``): yes/no questions
   about circuits of cost C, each a solve of the cost under a cutoff at C with a few
   bounds fixed - a shorter one? a smaller root? then, position by position up to
   PROBE_DEPTH + 1, the states before it fixed, a smaller state there (the arcs to the
@@ -56,7 +59,8 @@ single seeds by 2-5x either way.
 Also measured and left out at K = 32 (seeds 0-7, CPU s on a loaded machine; the flow
 without the tie search above K = 16 took 7.0/3.6/4.2/5.4/12.1/4.9/31.8/30.3):
 reduced-cost fixing from the separated root LP (x_a = 0 when LP bound - reduced cost
-< level - 0.5). At the heuristic's cost as level
+< level - 0.5; what pays at K = 64 is levels from the LP bound down, in
+``host.gaits.narrowing``). At the heuristic's cost as level
 (40-635 of 992 arcs fixed) phase one got slower (seed 0 6.5 -> 12.5, seed 3 4.6 -> 7.5,
 seed 4 12.8 -> 62): HiGHS already fixes by reduced cost at its restarts once it has an
 incumbent. Even at the optimum as level (632-827 arcs) the bare phase one took
@@ -109,6 +113,7 @@ from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse.csgraph import maximum_flow
 
 from host.gaits.circuits import arcs_of, canonical
+from host.gaits.narrowing import HAM_MIN_K, narrowed_solve
 from host.gaits.objective import Problem
 from host.gaits.result import TIE_TOL, ties
 
@@ -177,6 +182,8 @@ class CycleModel:
         self.cost_proven_at: float | None = None  # perf_counter when an optimum was proven
         self.progress: Progress = _quiet  # what the solve is doing, for a status line
         self.probe_ties: list[tuple[int, ...]] = []  # ties phase two met (when unique)
+        self.narrowing = "none"  # how the last phase one was narrowed (host.gaits.narrowing)
+        self.levels = 0  # level solves of the narrowing by levels, in all
 
     # ----------------------------------------------------------------- model
     def _base_constraints(self):
@@ -573,6 +580,7 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
              "seconds": time.perf_counter() - t0, "first_seconds": first_s,
              "tie_break_proven": not (tie_capped or order_limit),
              "tie_break_limit": order_limit, "ties_found": len(found),
+             "narrowing": model.narrowing, "level_solves": model.levels,
              # the first optimum's cost proven (before phase two and the tie search)
              "cost_seconds": None if model.cost_proven_at is None
              else model.cost_proven_at - t0}
@@ -746,20 +754,29 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
         # rounds, 2.4 s, saved its MIP only 1.1 s)
     two_phase = model.integral_costs(c, lam)
     model.int_t = two_phase
-    res, cycles = model.solve_mip(c, deadline, model.cutoff,
-                                  options=LEX_OPTIONS if model.tie_mode else None)
-    if res.x is None:
-        return (None, True, 0.0, "infeasible") if res.status == 2 else \
-            (None, False, None, "limit")
-    if len(cycles) == 1:
-        proven = res.status == 0
-        if proven and model.cost_proven_at is None:
-            model.cost_proven_at = time.perf_counter()
-        if proven and two_phase and not model.tie_mode:
-            model.progress(f"cost {exact_value(model.p, cycles[0]):g} proven optimal: "
-                           "the tie-break")
-            return _least_key_probing(model, c, cycles[0], deadline)
-        return cycles[0], proven, 0.0 if proven else _gap(res), "ok"
+    if two_phase and not model.tie_mode and model.k >= HAM_MIN_K:
+        res, cycles, restore = narrowed_solve(model, c, deadline,
+                                              lambda cy: exact_value(model.p, cy))
+    else:
+        res, cycles = model.solve_mip(c, deadline, model.cutoff,
+                                      options=LEX_OPTIONS if model.tie_mode else None)
+        restore = _nothing
+    try:
+        if res.x is None:
+            return (None, True, 0.0, "infeasible") if res.status == 2 else \
+                (None, False, None, "limit")
+        if len(cycles) == 1:
+            proven = res.status == 0
+            if proven and model.cost_proven_at is None:
+                model.cost_proven_at = time.perf_counter()
+            if proven and two_phase and not model.tie_mode:
+                model.progress(f"cost {exact_value(model.p, cycles[0]):g} proven optimal: "
+                               "the tie-break")
+                # the narrowing's bounds and rows hold for every circuit of this cost
+                return _least_key_probing(model, c, cycles[0], deadline)
+            return cycles[0], proven, 0.0 if proven else _gap(res), "ok"
+    finally:
+        restore()
     # time limit with a multi-cycle solution: every cycle alone is feasible, keep the best
     best = max(cycles, key=lambda cy: exact_value(model.p, cy, lam))
     bound = -res.mip_dual_bound if res.mip_dual_bound is not None else math.inf
@@ -869,6 +886,10 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
         del model.extra[base:]
         model.lb_fix, model.ub_fix = fixed
     return best, True, 0.0, "ok" if proven else "order_limit"  # the cost is proven
+
+
+def _nothing() -> None:
+    pass
 
 
 def _gap(res) -> float | None:

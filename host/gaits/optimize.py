@@ -158,6 +158,17 @@ def _se2_best(gaits: list[Gait]) -> Gait | None:
     return next(g for g in gaits if g.indices == best.indices)
 
 
+# how phase one was narrowed by the root LP (host.gaits.narrowing), for the last solve
+NARROWING_LINES = {
+    "levels": "The root LP bounded the cost; {n} level solve(s) (is there a circuit of "
+              "cost >= L?) with the arcs fixed that such a circuit cannot use.",
+    "hamiltonian": "The best circuit through all {k} states first; the LP ruled out a "
+                   "shorter one as good.",
+    "hamiltonian, shorter": "The best circuit through all {k} states first; a shorter "
+                            "circuit beat it.",
+}
+
+
 def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> list[str]:
     lines = [f"K = {k} states: {res.circuits:,} elementary circuits (paper's formula), "
              f"{k} of them self-loops (standing still, never a gait)."]
@@ -171,6 +182,9 @@ def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> 
         lines.append(f"Exact MILP (HiGHS) over all circuits, cost {res.objective}: {state}"
                      f" ({res.stats.get('solves', '?')} solves, "
                      f"{res.stats.get('cuts', 0)} subtour cuts).")
+        how = NARROWING_LINES.get(res.stats.get("narrowing", "none"))
+        if how:
+            lines.append(how.format(k=k, n=res.stats.get("level_solves", 0)))
     if not cands and not res.optimal:
         lines.append("The time limit was reached before the solver found any circuit: "
                      "no answer yet (raise --time-limit).")

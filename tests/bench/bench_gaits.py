@@ -77,15 +77,17 @@ def _baseline(p, k: int) -> str:
 def _milp_rows() -> list[tuple[str, str, str]]:
     """Issue #7's goal: K = 16 < 1 s, K = 32 < 5 s, K = 64 < 30 s, proven optimal, each
     next to the rooted-MTZ baseline measured in the same run. Seed 0 is the goal's
-    instance; seeds 1-3 show the spread (at K = 32 without the 30-45 s baseline)."""
+    instance; seeds 1-3 show the spread (at K = 32 and 64 without the slow baseline; at K =
+    64 with a 300 s limit, seed 3 being the slowest seen)."""
     rows = []
-    for m, seeds, repeat in ((4, (0, 1, 2, 3), 3), (5, (0, 1, 2, 3), 1), (6, (0,), 1)):
+    for m, seeds, repeat in ((4, (0, 1, 2, 3), 3), (5, (0, 1, 2, 3), 1), (6, (0, 1, 2, 3), 1)):
         for seed in seeds:
             r = random_rewards(m, 2, seed=seed)
             k = r.K
             times, cost_times = [], []
             for _ in range(repeat):
-                t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp"))
+                t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
+                                                     time_limit=300))
                 times.append(t)
                 cost_times.append(res.stats.get("cost_seconds") or t)
             p = build_problem(r, Objective(TASKS["translate+x"]))
@@ -95,7 +97,8 @@ def _milp_rows() -> list[tuple[str, str, str]]:
             rows.append((f"MILP K={k} seed {seed} random [-10,10] translate+x",
                          f"{min(times):.2f} s ({best}), {state} with the enumeration's "
                          f"tie-break (the cost alone proven at {min(cost_times):.2f} s), "
-                         f"cost {res.best.cost:g}, {len(res.best.states)} states",
+                         f"cost {res.best.cost:g}, {len(res.best.states)} states, "
+                         f"phase one narrowed: {res.stats.get('narrowing', 'none')}",
                          f"{base}; goal {GOAL_S[k]:g} s"))
     return rows
 

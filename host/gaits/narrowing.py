@@ -1,0 +1,160 @@
+"""Phase one of the integral-cost MILP above K = 16, narrowed by what the root LP proves.
+
+Both narrowings are exact: they only leave out circuits that provably cannot reach
+the best cost, and the bounds or rows they leave in the model hold for every circuit
+of that cost, so phase two (the tie-break) keeps them.
+
+* **Levels** (K >= LEVELS_MIN_K): the root LP (with the cuts separated so far) bounds
+  every circuit's cost by B, and its reduced costs say by how much each arc would lower
+  that bound: a circuit of cost >= L uses no arc whose reduced cost exceeds B - L (and
+  every arc whose move to 0 would cost more than that). So for L = floor(B), floor(B) -
+  1, ... the question "a circuit of cost >= L?" is one solve with those arcs fixed and a
+  cutoff at L; the first level with an answer gives the optimum. At K = 64 the LP bound
+  is within 0-2 of the optimum and 85-94 % of the arcs are fixed (random [-10, 10],
+  translate+x, seeds 0-7, phase one 9.7/40/12/44/68/72/88/35 s -> 3.3/1.7/1.2/57/24/
+  1.9/2.3/1.0 s): what was slow is finding the optimum, and the cutoff prunes as an
+  incumbent at the optimum would. At K = 32 (bound 1.6-5 above, ~76 % fixed) it was
+  slower than the Hamiltonian split (seeds 0-7 in all 62 s against 34 s).
+* **Hamiltonian split** (HAM_MIN_K <= K < LEVELS_MIN_K): when the root LP of the
+  circuits that skip a state is clearly below that of the circuits through every state
+  (random data: by 5-8 at K = 32), the best Hamiltonian circuit is solved first (every
+  y_i = 1: root 0, no rooting freedom for the LP), and then the rest (sum y <= K - 1) is
+  asked for a circuit at least as good, which the LP bound usually refutes at once. K =
+  32 seeds 0-7, phase one 6.1/3.2/2.9/4.3/10.5/4.1/23.6/27.2 s -> 4.4/2.7/2.6/2.8/7.3/
+  8.3/4.6/1.7 s. At K = 64 it was no better than levels alone, and with them slower
+  (seeds 0-7: 8.6/4.9/1.2/43/24/18/4.6/0.8 s).
+
+Measured on the shared 2-core machine; HiGHS's branch and bound is chaotic at these K, so
+single seeds move 2-5x with small changes, and the sums are what decided.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from typing import TYPE_CHECKING
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.optimize import linprog
+
+if TYPE_CHECKING:
+    from host.gaits.milp import CycleModel
+
+HAM_MIN_K = 17  # above the lexicographic solve's range (LEX_MAX_K = 16)
+LEVELS_MIN_K = 48
+MAX_LEVELS = 8  # below floor(B) - MAX_LEVELS + 1 the plain solve takes over
+HAM_MARGIN = 1.0  # the split only when the other circuits' LP bound is this far below
+
+
+def root_duals(model: CycleModel, c: np.ndarray,
+               row: tuple[np.ndarray, float, float] | None = None
+               ) -> tuple[float, np.ndarray, np.ndarray] | None:
+    """The LP bound B of the model (maximisation), the LP solution, and per column the
+    reduced cost of moving it off the bound it sits at (>= 0): any solution x has value
+    <= B - sum_j r_j |x_j - bound_j|. None when the LP is infeasible or fails."""
+    con, b = model.constraints(), model.bounds()
+    A, lo, hi = sp.csr_matrix(con.A), np.asarray(con.lb), np.asarray(con.ub)
+    if row is not None:
+        A = sp.vstack([A, sp.csr_matrix(row[0])], format="csr")
+        lo, hi = np.append(lo, row[1]), np.append(hi, row[2])
+    eq = lo == hi
+    up, down = ~eq & np.isfinite(hi), ~eq & np.isfinite(lo)
+    model.lp_solves += 1
+    res = linprog(c, A_ub=sp.vstack([A[up], -A[down]], format="csr"),
+                  b_ub=np.concatenate([hi[up], -lo[down]]), A_eq=A[eq], b_eq=lo[eq],
+                  bounds=np.column_stack([b.lb, b.ub]), method="highs")
+    if res.status != 0 or res.x is None:
+        return None
+    # HiGHS's marginals: d(objective)/d(bound), >= 0 at a lower bound, <= 0 at an upper
+    red = np.maximum(res.lower.marginals, 0.0) + np.maximum(-res.upper.marginals, 0.0)
+    return -float(res.fun), res.x, red
+
+
+def narrowed_solve(model: CycleModel, c: np.ndarray, deadline: float,
+                   cost_of: Callable[[tuple[int, ...]], float]):
+    """Phase one: (res, cycles, restore) like ``CycleModel.solve_mip``'s (res, cycles),
+    and a function that removes the bounds and rows the narrowing left for phase two."""
+    saved = (dict(model.lb_fix), dict(model.ub_fix), len(model.extra))
+
+    def restore() -> None:
+        model.lb_fix, model.ub_fix = dict(saved[0]), dict(saved[1])
+        del model.extra[saved[2]:]
+
+    out = None
+    if model.k >= LEVELS_MIN_K:
+        out = _levels(model, c, deadline, restore)
+    elif model.k >= HAM_MIN_K:
+        out = _hamiltonian_split(model, c, deadline, restore, cost_of)
+    if out is None:
+        restore()
+        model.narrowing = "none"
+        out = model.solve_mip(c, deadline)
+    return out[0], out[1], restore
+
+
+def _levels(model: CycleModel, c: np.ndarray, deadline: float,
+            restore: Callable[[], None]):
+    duals = root_duals(model, c)
+    if duals is None:
+        return None  # the plain solve says why (infeasible, or the LP failed)
+    bound, x, red = duals
+    red = red[: model.na]
+    tol = 1e-6 * max(1.0, abs(bound))
+    top = math.floor(bound + tol)
+    model.narrowing = "levels"
+    for level in range(top, top - MAX_LEVELS, -1):
+        restore()
+        out = np.flatnonzero(red > bound - level + tol)
+        for a in out:  # at 0 in the LP: out of every such circuit; at 1: in every one
+            if x[a] > 0.5:
+                model.lb_fix[int(a)] = 1.0
+            else:
+                model.ub_fix[int(a)] = 0.0
+        model.levels += 1
+        model.progress(f"is there a circuit of cost >= {level}? (LP bound {bound:.2f}, "
+                       f"{len(out)} of {model.na} arcs fixed)")
+        res, cycles = model.solve_mip(c, deadline, level - 0.5, exact=True)
+        if res.x is not None or res.status != 2:
+            return res, cycles  # the optimum (proven when status 0), or the time ran out
+    restore()
+    return None
+
+
+def _hamiltonian_split(model: CycleModel, c: np.ndarray, deadline: float,
+                       restore: Callable[[], None],
+                       cost_of: Callable[[tuple[int, ...]], float]):
+    k = model.k
+    every = {model.iy + i: 1.0 for i in range(k)}
+    count = np.zeros(model.nv)
+    count[model.iy: model.iy + k] = 1.0
+    model.lb_fix.update(every)
+    ham = root_duals(model, c)
+    restore()
+    rest = root_duals(model, c, (count, -np.inf, k - 1.0))
+    if ham is None or rest is None or rest[0] > ham[0] - HAM_MARGIN:
+        return None
+    model.narrowing = "hamiltonian"
+    model.progress(f"the best circuit through all {k} states")
+    model.lb_fix.update(every)
+    res, cycles = model.solve_mip(c, deadline)
+    if res.x is None and res.status == 2:
+        restore()
+        return None  # no Hamiltonian circuit (a --max-std row, no-goods): the plain solve
+    if res.x is None or res.status != 0 or len(cycles) != 1:
+        return res, cycles  # the time ran out
+    cost = cost_of(cycles[0])
+    restore()
+    model.add_row(count, -np.inf, k - 1.0)
+    model.progress(f"cost {cost:g} through all states: a shorter circuit as good?")
+    res2, cycles2 = model.solve_mip(c, deadline, cost - 0.5, exact=True)
+    if res2.x is None and res2.status == 2:
+        restore()  # none: every optimal circuit goes through all states
+        model.lb_fix.update(every)
+        return res, cycles
+    if res2.x is None:  # the time ran out: the Hamiltonian circuit, unproven
+        restore()
+        res.status, res.mip_gap = 1, None
+        return res, cycles
+    model.narrowing = "hamiltonian, shorter"
+    return res2, cycles2  # at least as good and shorter: the optimum (the row stays)

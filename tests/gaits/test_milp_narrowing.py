@@ -1,0 +1,97 @@
+"""Phase one narrowed by the root LP (``host.gaits.narrowing``): levels with reduced-cost
+fixing, and the Hamiltonian split. Forced here at K = 4 and 8 (no lexicographic solve,
+thresholds down to 2) so that enumeration checks every answer, ties and tie-breaks
+included; then the real thing at K = 32 and 64, checked against the LP bound."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from host.gaits import TASKS, milp, narrowing, optimize
+from host.gaits.circuits import arcs_of
+from host.gaits.objective import Objective, build_problem
+from host.gaits.tasks import get_task
+from host.synthetic import random_rewards
+from tests.gaits.test_milp_lexicographic import WEIGHTS, agree, rewards_from
+
+
+def _force(mp: pytest.MonkeyPatch, mode: str, max_levels: int = narrowing.MAX_LEVELS) -> None:
+    mp.setattr(milp, "LEX_MAX_K", 1)
+    mp.setattr(milp, "HAM_MIN_K", 2)
+    mp.setattr(narrowing, "HAM_MIN_K", 2)
+    mp.setattr(narrowing, "LEVELS_MIN_K", 2 if mode == "levels" else 99)
+    mp.setattr(narrowing, "MAX_LEVELS", max_levels)
+
+
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([1, 3, 10]),
+       st.sampled_from(["levels", "hamiltonian"]), st.sampled_from([1, 8]))
+def test_narrowed_phase_one_gives_enumerations_answer(seed: int, m: int, lo: int, mode: str,
+                                                      max_levels: int) -> None:
+    """Every task, the top 3 (no-goods, then a new narrowing per solve) and weights with
+    two penalised axes; one level only (max_levels 1) falls back to the plain solve."""
+    r = rewards_from(seed, m, -lo, lo)
+    with pytest.MonkeyPatch.context() as mp:
+        _force(mp, mode, max_levels)
+        for task in TASKS:
+            agree(r, 1, task=task)
+        agree(r, 3, task="translate+x")
+        agree(r, 2, weights=WEIGHTS[seed % len(WEIGHTS)])
+
+
+@pytest.mark.parametrize("mode, seed, lo, hi, expect", [
+    ("hamiltonian", 2, -10, 10, "hamiltonian"),  # the optimum goes through all 8 states
+    ("hamiltonian", 6, -10, 10, "hamiltonian, shorter"),  # a 7-state circuit is better
+    ("hamiltonian", 0, -10, 10, "none"),  # LP: skipping a state is not clearly worse
+    ("levels", 1, -10, 10, "levels"),  # found at the 5th level below the LP bound
+    ("levels", 0, -10, 10, "none"),  # 8 levels without a circuit: the plain solve
+])
+def test_each_way_through_the_narrowing(monkeypatch: pytest.MonkeyPatch, mode: str, seed: int,
+                                        lo: int, hi: int, expect: str) -> None:
+    r = rewards_from(seed, 3, lo, hi)
+    _force(monkeypatch, mode)
+    e = optimize(r, "translate+x", top=1, method="enumerate")
+    res = optimize(r, "translate+x", top=1, method="milp")
+    assert res.stats["narrowing"] == expect
+    assert res.optimal and res.stats["tie_break_proven"]
+    assert res.best.states == e.best.states and res.best.cost == e.best.cost
+    if mode == "levels":
+        assert res.stats["level_solves"] >= 1
+
+
+def _root_bound(r) -> float:
+    p = build_problem(r, Objective(get_task("translate+x")))
+    model = milp.CycleModel(p, mtz=True)
+    c = model.objective(model.arc_value())
+    model.separate_lp(c, math.inf)
+    out = narrowing.root_duals(model, c)
+    assert out is not None
+    return out[0]
+
+
+def test_k64_levels_reach_the_lp_bound() -> None:
+    """K = 64, seed 2: the answer's cost, recomputed from the matrices, is the floor of
+    the root LP bound, so no circuit can cost more (an independent certificate)."""
+    r = random_rewards(6, 2, seed=2)
+    res = optimize(r, "translate+x", top=1, method="milp")
+    assert res.optimal and res.stats["tie_break_proven"] and res.stats["narrowing"] == "levels"
+    cyc = [r.states.index(s) for s in res.best.states]
+    assert sorted(cyc) == list(range(64))
+    J = [sum(np.asarray(r.T[a])[i, j] for i, j in arcs_of(tuple(cyc)))
+         for a in ("Tx", "Ty", "Ttheta")]
+    cost = J[0] - abs(J[1]) - abs(J[2])
+    assert cost == res.best.cost == math.floor(_root_bound(r) + 1e-6)
+
+
+@pytest.mark.parametrize("m, seed", [(5, 4), (6, 3)])
+def test_a_time_limit_in_the_narrowing_is_not_optimal(m: int, seed: int) -> None:
+    """K = 32 (the Hamiltonian split) and K = 64 (levels) stopped after 1 s."""
+    res = optimize(random_rewards(m, 2, seed=seed), "translate+x", top=1, method="milp",
+                   time_limit=1.0)
+    assert not res.optimal
+    assert res.stats["narrowing"] == ("hamiltonian" if m == 5 else "levels")
