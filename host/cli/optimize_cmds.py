@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 
 from host.errors import UsageError
@@ -143,4 +144,5 @@ def _print_result(res: OptimizeResult, units: dict[str, str]) -> None:
 
 
 def _gap_text(gap: float | None) -> str:
-    return "time limit reached" + (f", gap {gap:.2%}" if gap is not None else "")
+    known = gap is not None and math.isfinite(gap)
+    return "time limit reached" + (f", gap {gap:.2%}" if known else ", gap unknown")

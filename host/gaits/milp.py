@@ -184,6 +184,7 @@ class CycleModel:
         self.probe_ties: list[tuple[int, ...]] = []  # ties phase two met (when unique)
         self.narrowing = "none"  # how the last phase one was narrowed (host.gaits.narrowing)
         self.levels = 0  # level solves of the narrowing by levels, in all
+        self.upper: float | None = None  # the narrowing's bound on the optimum's cost
 
     # ----------------------------------------------------------------- model
     def _base_constraints(self):

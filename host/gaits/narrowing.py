@@ -24,6 +24,11 @@ of that cost, so phase two (the tie-break) keeps them.
   8.3/4.6/1.7 s. At K = 64 it was no better than levels alone, and with them slower
   (seeds 0-7: 8.6/4.9/1.2/43/24/18/4.6/0.8 s).
 
+A time limit: the narrowed solves stop at 80 % of it (at most 2 s early); when they have
+no circuit by then (K = 64 seed 3: refuting the second level takes 15-25 s), the
+heuristic's circuit (``host.gaits.heuristic``), checked against every row of the model,
+is the unproven answer, with its gap to the level still open.
+
 Measured on the shared 2-core machine; HiGHS's branch and bound is chaotic at these K, so
 single seeds move 2-5x with small changes, and the sums are what decided.
 """
@@ -31,6 +36,7 @@ single seeds move 2-5x with small changes, and the sums are what decided.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 from typing import TYPE_CHECKING
 
@@ -45,6 +51,10 @@ HAM_MIN_K = 17  # above the lexicographic solve's range (LEX_MAX_K = 16)
 LEVELS_MIN_K = 48
 MAX_LEVELS = 8  # below floor(B) - MAX_LEVELS + 1 the plain solve takes over
 HAM_MARGIN = 1.0  # the split only when the other circuits' LP bound is this far below
+# of a time limit, the share (at most RESERVE_S) kept for a heuristic circuit in case the
+# narrowed solves find none in time (a level's proof can take longer than the limit, and
+# an unproven answer with its gap beats no answer)
+RESERVE_SHARE, RESERVE_S = 0.2, 2.0
 
 
 def root_duals(model: CycleModel, c: np.ndarray,
@@ -81,16 +91,61 @@ def narrowed_solve(model: CycleModel, c: np.ndarray, deadline: float,
         model.lb_fix, model.ub_fix = dict(saved[0]), dict(saved[1])
         del model.extra[saved[2]:]
 
+    left = max(deadline - time.perf_counter(), 0.0)
+    inner = deadline - min(RESERVE_S, RESERVE_SHARE * left)
+    model.upper = None
     out = None
     if model.k >= LEVELS_MIN_K:
-        out = _levels(model, c, deadline, restore)
+        out = _levels(model, c, inner, restore)
     elif model.k >= HAM_MIN_K:
-        out = _hamiltonian_split(model, c, deadline, restore, cost_of)
+        out = _hamiltonian_split(model, c, inner, restore, cost_of)
     if out is None:
         restore()
         model.narrowing = "none"
         out = model.solve_mip(c, deadline)
+    elif out[0].x is None and out[0].status != 2:  # the time ran out before any circuit
+        restore()
+        out = _heuristic_incumbent(model, out[0], deadline, cost_of) or out
     return out[0], out[1], restore
+
+
+def _heuristic_incumbent(model: CycleModel, res, deadline: float,
+                         cost_of: Callable[[tuple[int, ...]], float]):
+    """A heuristic circuit that satisfies the model (no-goods and rows included) as an
+    unproven answer in ``res`` (status 1, the gap to ``model.upper``), or None."""
+    from host.gaits.heuristic import best_circuit
+
+    p = model.p
+    hc, _, pool = best_circuit(p.T, p.task.a, p.task.b, deadline=deadline)
+    con, b = model.constraints(), model.bounds()
+    for cyc in [hc, *pool]:
+        v = solution_of(model, cyc)
+        Av = con.A @ v
+        if np.all(Av >= con.lb - 1e-6) and np.all(Av <= con.ub + 1e-6) and \
+                np.all(v >= b.lb - 1e-9) and np.all(v <= b.ub + 1e-9):
+            cost = cost_of(cyc)
+            up = model.upper
+            res.x, res.status, res.fun = v, 1, -cost
+            res.mip_gap = None if up is None else abs(up - cost) / max(abs(up), 1e-9)
+            return res, [cyc]
+    return None
+
+
+def solution_of(model: CycleModel, cyc: tuple[int, ...]) -> np.ndarray:
+    """The model's variables for one circuit (canonical, its root first): arcs, degrees,
+    root, |J| per penalised axis and the MTZ order."""
+    v = np.zeros(model.nv)
+    for n, i in enumerate(cyc):
+        j = cyc[(n + 1) % len(cyc)]
+        v[model.arc_index(i, j)] = 1.0
+        v[model.iy + i] = 1.0
+        if model.mtz:
+            v[model.iu + i] = n
+    v[model.iz + cyc[0]] = 1.0
+    J = model.p.T[:, model.ai, model.aj] @ v[: model.na]
+    for n, L in enumerate(model.pen[: model.nt]):
+        v[model.it + n] = abs(J[L])
+    return v
 
 
 def _levels(model: CycleModel, c: np.ndarray, deadline: float,
@@ -112,6 +167,7 @@ def _levels(model: CycleModel, c: np.ndarray, deadline: float,
             else:
                 model.ub_fix[int(a)] = 0.0
         model.levels += 1
+        model.upper = level  # every level above was refuted: the optimum is <= this
         model.progress(f"is there a circuit of cost >= {level}? (LP bound {bound:.2f}, "
                        f"{len(out)} of {model.na} arcs fixed)")
         res, cycles = model.solve_mip(c, deadline, level - 0.5, exact=True)
@@ -135,6 +191,7 @@ def _hamiltonian_split(model: CycleModel, c: np.ndarray, deadline: float,
     if ham is None or rest is None or rest[0] > ham[0] - HAM_MARGIN:
         return None
     model.narrowing = "hamiltonian"
+    model.upper = math.floor(max(ham[0], rest[0]) + 1e-6 * max(1.0, abs(ham[0])))
     model.progress(f"the best circuit through all {k} states")
     model.lb_fix.update(every)
     res, cycles = model.solve_mip(c, deadline)

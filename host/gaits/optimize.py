@@ -177,7 +177,8 @@ def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> 
                      f"{res.objective}; {res.productive:,} beat standing still.")
     else:
         state = "proven optimal" if res.optimal else (
-            f"time limit reached, gap {res.gap:.2%}" if res.gap is not None
+            f"time limit reached, gap {res.gap:.2%}"
+            if res.gap is not None and math.isfinite(res.gap)
             else "time limit reached")
         lines.append(f"Exact MILP (HiGHS) over all circuits, cost {res.objective}: {state}"
                      f" ({res.stats.get('solves', '?')} solves, "

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -75,7 +76,8 @@ class OptimizeResult:
             "ranked": [g.to_json() for g in self.ranked],
             "method": self.method,
             "optimal": self.optimal,
-            "gap": self.gap,
+            # null when unknown (no circuit, or no bound): JSON has no Infinity
+            "gap": self.gap if self.gap is not None and math.isfinite(self.gap) else None,
             # false when more circuits tie at the proven cost than the MILP's tie search
             # collects, or the time limit came after the cost was proven: the cost is
             # proven, the canonical order among the gaits of that cost not

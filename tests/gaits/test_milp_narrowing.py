@@ -90,8 +90,63 @@ def test_k64_levels_reach_the_lp_bound() -> None:
 
 @pytest.mark.parametrize("m, seed", [(5, 4), (6, 3)])
 def test_a_time_limit_in_the_narrowing_is_not_optimal(m: int, seed: int) -> None:
-    """K = 32 (the Hamiltonian split) and K = 64 (levels) stopped after 1 s."""
+    """K = 32 (the Hamiltonian split) and K = 64 (levels: seed 3's second level takes
+    15-25 s to refute) stopped after 1 s: an unproven circuit and its gap, not nothing."""
     res = optimize(random_rewards(m, 2, seed=seed), "translate+x", top=1, method="milp",
                    time_limit=1.0)
     assert not res.optimal
     assert res.stats["narrowing"] == ("hamiltonian" if m == 5 else "levels")
+    assert len(res.best.states) >= 2 and res.gap is not None and 0 < res.gap < 0.1
+    assert res.to_json()["gap"] == res.gap
+
+
+def _model(m: int, seed: int) -> tuple[milp.CycleModel, np.ndarray]:
+    r = random_rewards(m, 2, seed=seed)
+    model = milp.CycleModel(build_problem(r, Objective(get_task("translate+x"))), mtz=True)
+    return model, model.objective(model.arc_value())
+
+
+def _satisfies(model: milp.CycleModel, v: np.ndarray) -> bool:
+    con, b = model.constraints(), model.bounds()
+    Av = con.A @ v
+    return bool(np.all(Av >= con.lb - 1e-9) and np.all(Av <= con.ub + 1e-9)
+                and np.all(v >= b.lb) and np.all(v <= b.ub))
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.permutations(range(16)), st.integers(2, 16))
+def test_a_circuits_variables_satisfy_the_model(order: list[int], length: int) -> None:
+    """solution_of gives every variable of a circuit (degrees, root, |J|, MTZ order) so
+    that it satisfies the model, and its objective is the circuit's cost."""
+    model, c = _model(4, 0)
+    cyc = milp.canonical(order[:length])
+    v = narrowing.solution_of(model, cyc)
+    assert _satisfies(model, v)
+    assert -(c @ v) == pytest.approx(milp.exact_value(model.p, cyc))
+    model.no_good(cyc)
+    assert not _satisfies(model, v)
+
+
+def test_the_heuristic_incumbent_respects_the_models_rows() -> None:
+    """After a time limit the heuristic's circuit is the unproven answer, with the gap to
+    the narrowing's bound; forbidden by a row (a no-good, as for --top N) it is not used
+    (here it was the only circuit of its cost the heuristic met: no answer)."""
+    from host.gaits.heuristic import best_circuit
+
+    model, c = _model(5, 0)
+    p = model.p
+    hc, _, _ = best_circuit(p.T, p.task.a, p.task.b)
+    cost = milp.exact_value(p, hc)
+    model.upper = cost + 3
+
+    def incumbent():
+        res = type("Res", (), {})()
+        return narrowing._heuristic_incumbent(model, res, math.inf,
+                                              lambda cy: milp.exact_value(p, cy))
+
+    out = incumbent()
+    assert out is not None and out[1] == [hc] and out[0].status == 1
+    assert _satisfies(model, out[0].x) and -out[0].fun == cost
+    assert out[0].mip_gap == pytest.approx(3 / (cost + 3))
+    model.no_good(hc)
+    assert incumbent() is None
