@@ -56,7 +56,15 @@ units^2 of noise against a gap of 1, and reaching it costs moves (01->10 and
   median 280;
 * ``--epsilon 0.25``: 96.5% correct, mean 430, median 226, calibrated (96.5%);
 * ``--epsilon 0.5``: 93.5% correct, mean 297: a claim of 95% within 0.5 is right only
-  93.5% of the time here (optional stopping on a flat-prior posterior), so not calibrated.
+  93.5% of the time here (optional stopping on a flat-prior posterior), so not calibrated;
+* between them (1200 seeds): ``--epsilon 0.3`` 95.2% +- 0.6 correct, mean 419 (95.5% of
+  claims right); ``--epsilon 0.4`` 94.4% +- 0.7, mean 364: the frontier passes right
+  by the goal without meeting it.
+
+Where the default's trials go: 36% of the runs pass 500 trials and use 83% of them (11 of
+400 reach the 3000 cap). They are right 97-99% of the time; at 1500 trials their estimated
+gap S_I1 - S_I2 is 0.1-0.2 against the true 1 (posterior sd ~0.46): unlucky random walks
+that a flat-prior stop at 0.95 follows until the estimate recovers.
 
 The issue's goal (>= 95% correct with <= 400 trials, calibrated) is therefore not met:
 the nearest calibrated point is --epsilon 0.25 at 430. It is below what a learner that
