@@ -113,7 +113,7 @@ from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse.csgraph import maximum_flow
 
 from host.gaits.circuits import arcs_of, canonical
-from host.gaits.narrowing import HAM_MIN_K, narrowed_solve
+from host.gaits.narrowing import narrowed_solve
 from host.gaits.objective import Problem
 from host.gaits.result import TIE_TOL, ties
 
@@ -755,7 +755,7 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
         # rounds, 2.4 s, saved its MIP only 1.1 s)
     two_phase = model.integral_costs(c, lam)
     model.int_t = two_phase
-    if two_phase and not model.tie_mode and model.k >= HAM_MIN_K:
+    if two_phase and not model.tie_mode:  # the plain solve below K = 17
         res, cycles, restore = narrowed_solve(model, c, deadline,
                                               lambda cy: exact_value(model.p, cy))
     else:

@@ -22,7 +22,6 @@ from tests.gaits.test_milp_lexicographic import WEIGHTS, agree, rewards_from
 
 def _force(mp: pytest.MonkeyPatch, mode: str, max_levels: int = narrowing.MAX_LEVELS) -> None:
     mp.setattr(milp, "LEX_MAX_K", 1)
-    mp.setattr(milp, "HAM_MIN_K", 2)
     mp.setattr(narrowing, "HAM_MIN_K", 2)
     mp.setattr(narrowing, "LEVELS_MIN_K", 2 if mode == "levels" else 99)
     mp.setattr(narrowing, "MAX_LEVELS", max_levels)
