@@ -14,7 +14,11 @@ of that cost, so phase two (the tie-break) keeps them.
   translate+x, seeds 0-7, phase one 9.7/40/12/44/68/72/88/35 s -> 3.3/1.7/1.2/57/24/
   1.9/2.3/1.0 s): what was slow is finding the optimum, and the cutoff prunes as an
   incumbent at the optimum would. At K = 32 (bound 1.6-5 above, ~76 % fixed) it was
-  slower than the Hamiltonian split (seeds 0-7 in all 62 s against 34 s).
+  slower than the Hamiltonian split (seeds 0-7 in all 62 s against 34 s). Left out:
+  the level solves without HiGHS's search heuristics (RENS, RINS, feasibility jump; K =
+  64 seeds 3/4/0/1: 69/56/15/14 s against 120/30/3.9/2.5 s with them), iterating the
+  fixing (the LP bound does not move), and the LP of each free arc fixed to 1 (seed 3:
+  175 more arcs fixed in 17.7 s, the level's solve no faster).
 * **Hamiltonian split** (HAM_MIN_K <= K < LEVELS_MIN_K): when the root LP of the
   circuits that skip a state is clearly below that of the circuits through every state
   (random data: by 5-8 at K = 32), the best Hamiltonian circuit is solved first (every
