@@ -48,6 +48,8 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.optimize import linprog
 
+from host.gaits.heuristic import best_circuit
+
 if TYPE_CHECKING:
     from host.gaits.milp import CycleModel
 
@@ -117,8 +119,6 @@ def _heuristic_incumbent(model: CycleModel, res, deadline: float,
                          cost_of: Callable[[tuple[int, ...]], float]):
     """A heuristic circuit that satisfies the model (no-goods and rows included) as an
     unproven answer in ``res`` (status 1, the gap to ``model.upper``), or None."""
-    from host.gaits.heuristic import best_circuit
-
     p = model.p
     hc, _, pool = best_circuit(p.T, p.task.a, p.task.b, deadline=deadline)
     con, b = model.constraints(), model.bounds()
@@ -195,7 +195,7 @@ def _hamiltonian_split(model: CycleModel, c: np.ndarray, deadline: float,
     if ham is None or rest is None or rest[0] > ham[0] - HAM_MARGIN:
         return None
     model.narrowing = "hamiltonian"
-    model.upper = math.floor(max(ham[0], rest[0]) + 1e-6 * max(1.0, abs(ham[0])))
+    model.upper = math.floor(ham[0] + 1e-6 * max(1.0, abs(ham[0])))  # ham[0] > rest[0]
     model.progress(f"the best circuit through all {k} states")
     model.lb_fix.update(every)
     res, cycles = model.solve_mip(c, deadline)
