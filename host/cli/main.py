@@ -23,6 +23,7 @@ COMMAND_MODULES = [
     "host.cli.sim_cmds",  # sim, sim sweep
     "host.cli.learn_cmds",  # learn
     "host.cli.optimize_cmds",  # optimize
+    "host.cli.synth_cmds",  # synth
     "host.cli.gait_cmds",  # gait
     "host.cli.plot_cmds",  # plot
     "host.cli.demo_cmds",  # demo
