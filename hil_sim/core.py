@@ -30,8 +30,8 @@ _MECH_FAULTS: dict[str, tuple[int, str | None]] = {
     "motor_stall": (capi.INJ_MOTOR_STALL, None),
 }
 _LINK_FAULTS = {"link_drop": "p", "link_corrupt": "p", "link_delay": "ms"}
-INJECT_KINDS = (*_LINK_FAULTS, "disconnect", *_MECH_FAULTS, "surface", "supply", "brownout",
-                "clear")
+INJECT_KINDS = (*_LINK_FAULTS, "disconnect", *_MECH_FAULTS, "i2c_stuck", "surface", "supply",
+                "brownout", "clear")
 
 
 def _bad(msg: str, hint: str) -> UsageError:
@@ -168,6 +168,9 @@ class SimCore:
         elif kind == "brownout":
             _only(params, set(), kind)
             self.lib.inject(capi.INJ_BROWNOUT, 0, 0.0)
+        elif kind == "i2c_stuck":  # the bus both accelerometers share
+            _only(params, set(), kind)
+            self.lib.inject(capi.INJ_I2C_STUCK, 0, 0.0)
         elif kind == "clear":
             _only(params, {"mech"}, kind)
             mech = _mech(params, kind) if "mech" in params else -1
@@ -225,12 +228,15 @@ class SimCore:
 
 
 def fault_names(bits: int) -> list[str]:
-    """SIM_FAULT_* bits as names, ``"<fault>:<mech 1..M>"`` or ``"brownout"``."""
+    """SIM_FAULT_* bits as names, ``"<fault>:<mech 1..M>"``, ``"i2c_stuck"`` or
+    ``"brownout"``."""
     out = []
     for m in range(capi.SIM_MECHS):
         for i, name in enumerate(capi.MECH_FAULT_NAMES):
             if bits & (1 << (i + 8 * m)):
                 out.append(f"{name}:{m + 1}")
+    if bits & capi.FAULT_I2C_STUCK:
+        out.append("i2c_stuck")
     if bits & capi.FAULT_BROWNOUT:
         out.append("brownout")
     return out

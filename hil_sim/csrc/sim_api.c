@@ -132,6 +132,7 @@ int sim_init(const sim_params_t *p, uint64_t seed)
     for (int m = 0; m < SIM_MECHS; m++)
         lis3dh_model_init(&g.accel[m], seed ^ (0x4C495333ull + (uint64_t)m * 0x1000193ull), p->accel_noise_g);
     simport_set_i2c(i2c_devices, NULL, p->i2c_hz);
+    simport_set_i2c_stuck(false);
     simport_clear_config_ram(); /* a new robot: nothing stored unless the config file has it */
     char serial[25];
     snprintf(serial, sizeof serial, "sim-%016llx", (unsigned long long)seed);
@@ -314,10 +315,19 @@ int sim_inject(int kind, int mech, double value)
         g.brownout_left_ms = (uint32_t)g.p.brownout_ms;
         g.faults |= SIM_FAULT_BROWNOUT;
         break;
+    case SIM_INJ_I2C_STUCK:
+        simport_set_i2c_stuck(true);
+        g.faults |= SIM_FAULT_I2C_STUCK;
+        break;
     case SIM_INJ_CLEAR:
         if (mech >= SIM_MECHS) return SIM_E_ARG;
-        if (mech < 0) for (int m = 0; m < SIM_MECHS; m++) clear_mech_faults(m);
-        else clear_mech_faults(mech);
+        if (mech < 0) {
+            for (int m = 0; m < SIM_MECHS; m++) clear_mech_faults(m);
+            simport_set_i2c_stuck(false);
+            g.faults &= ~SIM_FAULT_I2C_STUCK;
+        } else {
+            clear_mech_faults(mech);
+        }
         break;
     default: return SIM_E_ARG;
     }

@@ -164,6 +164,8 @@ enum sim_inject_kind {
     SIM_INJ_BROWNOUT = 7,      /* supply dips: MCU held in reset for brownout_ms, then app_init
                                   with HAL_RESET_BROWNOUT; RAM, UART queues, encoders cleared */
     SIM_INJ_CLEAR = 8,         /* mech < 0: clear every fault; else that mechanism's faults */
+    SIM_INJ_I2C_STUCK = 9,     /* the accelerometers' bus is stuck (SDA held low): every
+                                  transfer times out in the port; survives MCU resets */
 };
 
 #define SIM_FAULT_ACCEL_NACK(m)   (1u << (0 + 8 * (m)))
@@ -172,6 +174,7 @@ enum sim_inject_kind {
 #define SIM_FAULT_ACCEL_NOISE(m)  (1u << (3 + 8 * (m)))
 #define SIM_FAULT_ENCODER_LOSS(m) (1u << (4 + 8 * (m)))
 #define SIM_FAULT_MOTOR_STALL(m)  (1u << (5 + 8 * (m)))
+#define SIM_FAULT_I2C_STUCK       (1u << 30)   /* the I2C bus is stuck */
 #define SIM_FAULT_BROWNOUT        (1u << 31)   /* the MCU is being held in reset */
 
 /* ------------------------------------------------------------------ calls */

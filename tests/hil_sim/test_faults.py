@@ -106,6 +106,55 @@ def test_motor_stall(emu: Emulator, host: FrameHost) -> None:
     assert _motors_stopped(emu)
 
 
+def test_i2c_bus_stuck_mid_gait_is_a_sensor_fault_of_both(emu: Emulator, host: FrameHost
+                                                         ) -> None:
+    # both LIS3DH share the bus: SDA held low times every transfer out in the port; the
+    # driver counts them, both sensors fault, the gait ends and the motors stop, and the
+    # core keeps answering (no transfer blocks the tick)
+    host.ok("RUN_GAIT", {"states": [0, 3], "cycles": 0, "dwell_ms": 0})
+    emu.wait_device(0.05)
+    mark = len(host.frames)
+    before = emu.truth()["i2c_transfers"]
+    emu.inject("i2c_stuck")
+    assert "i2c_stuck" in emu.truth()["faults"]
+    done = host.event("GAIT_DONE", 1.0, since=mark)
+    assert done is not None and done.fields["result"] == RESULTS["sensor_fault"]
+    for mech in (1, 2):
+        ev = host.event("FAULT", 1.0, since=mark, pred=lambda f, m=mech: (
+            f.fields["faults"] & fault_bit("sensor") and f.fields["mech"] == m))
+        assert ev is not None, f"no sensor FAULT for mech {mech}"
+    log = host.event("LOG", 1.0, since=mark, pred=lambda f: "I2C timeout" in f.fields["text"])
+    assert log is not None
+    assert _motors_stopped(emu)
+    assert host.request("PING", {"token": 7}).name == "PONG"
+    nack = host.request("SET_STATE", {"behaviour": [1, 0]})
+    assert nack.name == "NACK" and nack.fields["code"] == ERRORS["fault_active"]
+    assert emu.truth()["i2c_transfers"] > before  # the driver goes on probing, bounded
+    host.request("CLEAR_FAULT")  # the bus is still stuck: the fault comes back
+    emu.wait_device(0.3)
+    assert host.status()["faults"] & fault_bit("sensor")
+    emu.inject("clear")
+    assert "i2c_stuck" not in emu.truth()["faults"]
+    mark = len(host.frames)
+    for addr in ("0x18", "0x19"):
+        back = host.event("LOG", 2.0, since=mark,
+                          pred=lambda f, a=addr: f"{a} ok again" in f.fields["text"])
+        assert back is not None, f"LIS3DH {addr} not found again"
+    host.ok("CLEAR_FAULT")
+    assert not host.status()["faults"] & fault_bit("sensor")
+    assert host.set_state([1, 0]).fields["result"] == RESULTS["ok"]
+
+
+def test_i2c_bus_stuck_survives_a_brownout(emu: Emulator, host: FrameHost) -> None:
+    emu.inject("i2c_stuck")
+    emu.inject("brownout")
+    emu.wait_device(0.5)  # the MCU boots again; the bus is still held
+    assert host.hello().name == "INFO"
+    emu.wait_device(0.2)
+    assert host.status()["faults"] & fault_bit("sensor")
+    assert "i2c_stuck" in emu.truth()["faults"]
+
+
 def test_surface_change_mid_run(emu: Emulator, host: FrameHost) -> None:
     assert host.set_state([1, 1]).fields["result"] == RESULTS["ok"]
     emu.inject("surface", name="carpet")
@@ -201,6 +250,7 @@ def test_bad_injections_are_refused(emu: Emulator) -> None:
                                 ("link_drop", {"p": 1.5}, "probability"),
                                 ("link_delay", {"ms": 10, "direction": "up"}, "direction"),
                                 ("brownout", {"mech": 1}, "takes no parameter"),
+                                ("i2c_stuck", {"mech": 1}, "takes no parameter"),
                                 ("supply", {"volts": 99}, "out of range"),
                                 ("quantum", {}, "unknown fault")]:
         with pytest.raises(Exception, match=match):

@@ -41,6 +41,7 @@ static struct {
     hal_i2c_status_t i2c_result;
     uint64_t i2c_done_us;
     uint32_t i2c_transfers;
+    bool i2c_stuck; /* the bus, not the MCU: simport_reset leaves it */
     /* watchdog */
     uint64_t kick_us;
     /* identity */
@@ -76,6 +77,8 @@ void simport_set_i2c(simport_i2c_fn fn, void *ctx, double bus_hz)
     s.i2c_ctx = ctx;
     s.i2c_hz = bus_hz > 1000.0 ? bus_hz : 1000.0;
 }
+
+void simport_set_i2c_stuck(bool stuck) { s.i2c_stuck = stuck; }
 
 void simport_i2c_step(void)
 {
@@ -173,6 +176,13 @@ bool hal_uart_write(const uint8_t *buf, size_t len)
 bool hal_i2c_start(uint8_t addr, const uint8_t *tx, size_t tx_len, uint8_t *rx, size_t rx_len)
 {
     if (s.i2c_status == HAL_I2C_BUSY) return false;
+    s.i2c_status = HAL_I2C_BUSY;
+    s.i2c_transfers++;
+    if (s.i2c_stuck) { /* SDA held low: no device sees it, the port's timeout ends it */
+        s.i2c_done_us = s.now_us + SIMPORT_I2C_TIMEOUT_US;
+        s.i2c_result = HAL_I2C_TIMEOUT;
+        return true;
+    }
     bool ack = s.i2c_fn && addr < 0x80u && s.i2c_fn(s.i2c_ctx, addr, tx, tx_len, rx, rx_len);
     /* bus time: start + address + bytes (9 clocks each), a repeated start +
      * address for the read part, stop; a NACK ends after the address byte */
@@ -180,8 +190,6 @@ bool hal_i2c_start(uint8_t addr, const uint8_t *tx, size_t tx_len, uint8_t *rx, 
                         : 2.0 + 9.0;
     s.i2c_done_us = s.now_us + (uint64_t)(clocks * 1e6 / s.i2c_hz) + 1u;
     s.i2c_result = ack ? HAL_I2C_DONE : HAL_I2C_NACK;
-    s.i2c_status = HAL_I2C_BUSY;
-    s.i2c_transfers++;
     return true;
 }
 

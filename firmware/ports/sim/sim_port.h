@@ -40,6 +40,13 @@ void simport_set_time(uint64_t now_us);
 void simport_i2c_step(void);
 void simport_set_i2c(simport_i2c_fn fn, void *ctx, double bus_hz);
 
+/* A stuck bus (a device holds SDA low): while set, a transfer reaches no device and ends
+ * with HAL_I2C_TIMEOUT SIMPORT_I2C_TIMEOUT_US after its start, as the STM32 port's does
+ * (BOARD_I2C_TIMEOUT_MS, then it resets the peripheral). It is the bus, not the MCU: an
+ * MCU reset leaves it set. */
+#define SIMPORT_I2C_TIMEOUT_US 3000u
+void simport_set_i2c_stuck(bool stuck);
+
 /* Emulated RX interrupt: queue host bytes into the RX ring; returns bytes taken
  * (the rest would be an overrun: the caller counts them). */
 size_t simport_rx_push(const uint8_t *buf, size_t len);
