@@ -21,7 +21,8 @@ Model (maximise; self-loops are standing still and are left out):
   whole units; above K = 16 narrowed by the root LP, ``host.gaits.narrowing``: the
   Hamiltonian circuits first, or at K >= 48 levels L = floor(LP bound), ... each one
   solve with the arcs fixed that no circuit of cost >= L can use), then phase two by
-  probing (``_least_key_probing``): yes/no questions
+  probing (``_least_key_probing``; non-integral costs get such levels at K >= 48 and
+  one level for their tie search, there ``another circuit of cost >= C?``): yes/no questions
   about circuits of cost C, each a solve of the cost under a cutoff at C with a few
   bounds fixed - a shorter one? a smaller root? then, position by position up to
   PROBE_DEPTH + 1, the states before it fixed, a smaller state there (the arcs to the
@@ -102,9 +103,12 @@ enumeration, and whether each solve was proven optimal (or the gap at the limit)
 from __future__ import annotations
 
 import math
+import os
+import sys
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -185,6 +189,8 @@ class CycleModel:
         self.narrowing = "none"  # how the last phase one was narrowed (host.gaits.narrowing)
         self.levels = 0  # level solves of the narrowing by levels, in all
         self.upper: float | None = None  # the narrowing's bound on the optimum's cost
+        # non-integral costs, the tie search: the least cost a circuit must have
+        self.floor: float | None = None
 
     # ----------------------------------------------------------------- model
     def _base_constraints(self):
@@ -410,7 +416,7 @@ class CycleModel:
             if cutoff is not None:
                 opts["objective_bound"] = -cutoff + (0.0 if exact else
                                                      1e-6 * max(1.0, abs(cutoff)))
-            with warnings.catch_warnings():
+            with warnings.catch_warnings(), native_stdout_to_stderr():
                 warnings.simplefilter("ignore", RuntimeWarning)  # objective_bound: verbatim
                 res = milp(c, integrality=self._integrality(), bounds=self.bounds(),
                            constraints=self.constraints(), options=opts)
@@ -449,6 +455,32 @@ class CycleModel:
         out[self.iz: self.iz + k] = k * np.arange(k)
         out[np.flatnonzero(self.ai == 0)] += self.aj[self.ai == 0]
         return out
+
+
+@contextmanager
+def native_stdout_to_stderr() -> Iterator[None]:
+    """While HiGHS runs, what native code writes to file descriptor 1 goes to 2: scipy's
+    HiGHS prints a stray debug line (``HighsMipSolverData::transformNewIntegerFeasible
+    Solution tmpSolver.run();``) on stdout on some MIPs, which would corrupt
+    ``manduca optimize --json``. Python's own sys.stdout is flushed first, so nothing
+    written before moves."""
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+    except (OSError, ValueError):  # no fd 1 (closed or replaced): nothing to guard
+        yield
+        return
+    try:
+        os.dup2(2, 1)
+    except OSError:  # no fd 2 to send it to: leave stdout as it is
+        os.close(saved)
+        yield
+        return
+    try:
+        yield
+    finally:
+        os.dup2(saved, 1)
+        os.close(saved)
 
 
 def tie_key(k: int, cycle: tuple[int, ...]) -> int:
@@ -625,6 +657,8 @@ def _keep_ties(model: CycleModel, ref: tuple[tuple[int, ...], float],
         return
     floor = 0.0 if lam else value
     model.add_row(-c, floor - 1e-6 * max(1.0, abs(floor)), np.inf)
+    if not lam:
+        model.floor = floor - 1e-6 * max(1.0, abs(floor))
 
 
 def lexicographic_ok(model: CycleModel) -> bool:
@@ -758,6 +792,10 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
     if two_phase and not model.tie_mode:  # the plain solve below K = 17
         res, cycles, restore = narrowed_solve(model, c, deadline,
                                               lambda cy: exact_value(model.p, cy))
+    elif not two_phase and lam == 0 and not model.p.objective.per_second:
+        res, cycles, restore = narrowed_solve(model, c, deadline,
+                                              lambda cy: exact_value(model.p, cy),
+                                              integral=False, floor=model.floor)
     else:
         res, cycles = model.solve_mip(c, deadline, model.cutoff,
                                       options=LEX_OPTIONS if model.tie_mode else None)

@@ -1,4 +1,5 @@
-"""Phase one of the integral-cost MILP above K = 16, narrowed by what the root LP proves.
+"""Phase one of the MILP, narrowed by what the root LP proves: integral costs above
+K = 16, non-integral ones (learned means) at K >= 48, and their tie search at any K.
 
 Both narrowings are exact: they only leave out circuits that provably cannot reach
 the best cost, and the bounds or rows they leave in the model hold for every circuit
@@ -28,6 +29,18 @@ of that cost, so phase two (the tie-break) keeps them.
   8.3/4.6/1.7 s. At K = 64 it was no better than levels alone, and with them slower
   (seeds 0-7: 8.6/4.9/1.2/43/24/18/4.6/0.8 s).
 
+* **Non-integral costs** (learned rewards are means, real numbers; one phase, no unit
+  grid): the levels are L = B - unit·g for g in REAL_GAPS, unit a fifth of the median
+  |arc value|, each solve the best circuit of cost >= L (cutoff L), from K = 48; and the
+  tie search after the optimum C (another circuit of cost >= C - 1e-6·|C|, a no-good on
+  C's) is one such level at any K, with the arcs fixed that it cannot use. What was slow
+  there was the tie search: a dense cost row and nothing fixed. M-limb generator
+  (``host.synthetic.limb_rewards``), translate+x, before -> after: K = 32 seeds 0/1
+  8.1/6.1 -> 1.8/2.6 s, K = 64 seeds 0/1 40.7/58.9 -> 11.4/14.9 s; uniform reals in
+  [-10, 10], K = 32 seeds 0/1 5.4/86 -> 1.4/57 s. The phase-one levels paid at K = 64
+  (seeds 0-3 in all 36.0 s against 47.1 s with a plain phase one) but not at K = 32
+  (uniform reals seeds 0-7: 175 s against 172 s; M-limb seeds 0-3: 9.8 s against 8.4 s).
+
 A time limit: the narrowed solves stop at 80 % of it (at most 2 s early); when they have
 no circuit by then (K = 64 seed 3: refuting the second level takes 15-25 s), the
 heuristic's circuit (``host.gaits.heuristic``), checked against every row of the model,
@@ -56,6 +69,10 @@ if TYPE_CHECKING:
 HAM_MIN_K = 17  # above the lexicographic solve's range (LEX_MAX_K = 16)
 LEVELS_MIN_K = 48
 MAX_LEVELS = 8  # below floor(B) - MAX_LEVELS + 1 the plain solve takes over
+# non-integral costs: the levels' gaps below the LP bound B, in units of a fifth of the
+# median |arc value| (random [-10, 10]: about 1, as the integral levels' step)
+REAL_GAPS = (1, 2, 3, 4, 6, 8, 12, 16)
+REAL_LEVELS = True  # off: non-integral costs are solved plain (the bench's comparison)
 HAM_MARGIN = 1.0  # the split only when the other circuits' LP bound is this far below
 # of a time limit, the share (at most RESERVE_S) kept for a heuristic circuit in case the
 # narrowed solves find none in time (a level's proof can take longer than the limit, and
@@ -88,9 +105,13 @@ def root_duals(model: CycleModel, c: np.ndarray,
 
 
 def narrowed_solve(model: CycleModel, c: np.ndarray, deadline: float,
-                   cost_of: Callable[[tuple[int, ...]], float]):
+                   cost_of: Callable[[tuple[int, ...]], float], integral: bool = True,
+                   floor: float | None = None):
     """Phase one: (res, cycles, restore) like ``CycleModel.solve_mip``'s (res, cycles),
-    and a function that removes the bounds and rows the narrowing left for phase two."""
+    and a function that removes the bounds and rows the narrowing left for phase two.
+    ``integral``: the costs are integers (levels a unit apart). Non-integral costs are
+    narrowed by levels from LEVELS_MIN_K up, and with ``floor`` (the tie search: only
+    circuits of cost >= floor are wanted) at any K by that one level."""
     saved = (dict(model.lb_fix), dict(model.ub_fix), len(model.extra))
 
     def restore() -> None:
@@ -101,13 +122,17 @@ def narrowed_solve(model: CycleModel, c: np.ndarray, deadline: float,
     inner = deadline - min(RESERVE_S, RESERVE_SHARE * left)
     model.upper = None
     out = None
-    if model.k >= LEVELS_MIN_K:
+    if not integral:
+        if REAL_LEVELS and (floor is not None or model.k >= LEVELS_MIN_K):
+            out = _levels(model, c, inner, restore, integral=False, floor=floor)
+    elif model.k >= LEVELS_MIN_K:
         out = _levels(model, c, inner, restore)
     elif model.k >= HAM_MIN_K:
         out = _hamiltonian_split(model, c, inner, restore, cost_of)
     if out is None:
         restore()
-        model.narrowing = "none"
+        if floor is None:  # the tie search's level keeps how phase one was narrowed
+            model.narrowing = "none"
         out = model.solve_mip(c, deadline)
     elif out[0].x is None and out[0].status != 2:  # the time ran out before any circuit
         restore()
@@ -152,31 +177,56 @@ def solution_of(model: CycleModel, cyc: tuple[int, ...]) -> np.ndarray:
     return v
 
 
+def level_plan(bound: float, integral: bool, unit: float = 1.0,
+               floor: float | None = None) -> list[tuple[float, float, float]]:
+    """The levels below the LP bound, as (cutoff, least cost wanted, bound on the optimum
+    once the levels before were refuted). Integral costs: L = floor(B), floor(B) - 1, ...
+    with the cutoff L - 0.5. Otherwise L = B - unit·g for g in REAL_GAPS (cutoff L), or
+    the one level ``floor``."""
+    if integral:
+        top = math.floor(bound + 1e-6 * max(1.0, abs(bound)))
+        return [(L - 0.5, L, L) for L in range(top, top - MAX_LEVELS, -1)]
+    if floor is not None:
+        return [(floor, floor, bound)]
+    levels = [bound - unit * g for g in REAL_GAPS]
+    return [(L, L, bound if n == 0 else levels[n - 1]) for n, L in enumerate(levels)]
+
+
+def level_unit(model: CycleModel, c: np.ndarray) -> float:
+    """The step of non-integral levels: a fifth of the median nonzero |arc value|."""
+    v = np.abs(c[: model.na])
+    v = v[v > 1e-12]
+    return float(np.median(v)) / 5.0 if len(v) else 1.0
+
+
 def _levels(model: CycleModel, c: np.ndarray, deadline: float,
-            restore: Callable[[], None]):
+            restore: Callable[[], None], integral: bool = True,
+            floor: float | None = None):
     duals = root_duals(model, c)
     if duals is None:
         return None  # the plain solve says why (infeasible, or the LP failed)
     bound, x, red = duals
     red = red[: model.na]
     tol = 1e-6 * max(1.0, abs(bound))
-    top = math.floor(bound + tol)
-    model.narrowing = "levels"
-    for level in range(top, top - MAX_LEVELS, -1):
+    unit = 1.0 if integral else level_unit(model, c)
+    if floor is None:
+        model.narrowing = "levels"
+    for cutoff, least, upper in level_plan(bound, integral, unit, floor):
         restore()
-        out = np.flatnonzero(red > bound - level + tol)
+        out = np.flatnonzero(red > bound - least + tol)
         for a in out:  # at 0 in the LP: out of every such circuit; at 1: in every one
             if x[a] > 0.5:
                 model.lb_fix[int(a)] = 1.0
             else:
                 model.ub_fix[int(a)] = 0.0
         model.levels += 1
-        model.upper = level  # every level above was refuted: the optimum is <= this
-        model.progress(f"is there a circuit of cost >= {level}? (LP bound {bound:.2f}, "
+        model.upper = upper  # every level above was refuted
+        model.progress(f"is there a circuit of cost >= {least:.6g}? (LP bound {bound:.2f}, "
                        f"{len(out)} of {model.na} arcs fixed)")
-        res, cycles = model.solve_mip(c, deadline, level - 0.5, exact=True)
-        if res.x is not None or res.status != 2:
-            return res, cycles  # the optimum (proven when status 0), or the time ran out
+        res, cycles = model.solve_mip(c, deadline, cutoff, exact=True)
+        if res.x is not None or res.status != 2 or floor is not None:
+            # the optimum (proven when status 0), the time ran out, or none >= floor
+            return res, cycles
     restore()
     return None
 

@@ -2,7 +2,9 @@
 
 * optimise K = 4 and K = 8 against the plain networkx enumerate-and-score loop;
 * the exact MILP at K = 16, 32, 64 (random integer matrices in [-10, 10]) against a
-  straightforward rooted-MTZ model in HiGHS, both measured here in this run.
+  straightforward rooted-MTZ model in HiGHS, both measured here in this run;
+* real-valued rewards like learned means (the M-limb generator) at K = 32 and 64, with
+  and without the non-integral levels.
 
 Adaptive learning is in bench_adaptive.py.
 """
@@ -18,7 +20,7 @@ from host.gaits.baseline import solve_mtz
 from host.gaits.circuits import circuits
 from host.gaits.objective import Objective, build_problem
 from host.gaits.tasks import TASKS
-from host.synthetic import random_rewards
+from host.synthetic import limb_rewards, random_rewards
 
 BASELINE_LIMIT = {16: 30.0, 32: 45.0, 64: 60.0}
 
@@ -103,8 +105,35 @@ def _milp_rows() -> list[tuple[str, str, str]]:
     return rows
 
 
+def _real_rows() -> list[tuple[str, str, str]]:
+    """Learned rewards are means, real numbers: the M-limb generator (host.synthetic.
+    limb_rewards), K = 32 and 64, seeds 0-1, with the non-integral levels
+    (host.gaits.narrowing) against the same MILP without them, both in this run."""
+    from host.gaits import narrowing
+
+    rows = []
+    for m, seed in ((5, 0), (5, 1), (6, 0), (6, 1)):
+        r = limb_rewards(m, 2, seed=seed)
+        t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
+                                             time_limit=300))
+        narrowing.REAL_LEVELS = False
+        try:
+            tp, plain = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
+                                                    time_limit=300))
+        finally:
+            narrowing.REAL_LEVELS = True
+        assert plain.best.states == res.best.states
+        state = "proven optimal" if res.optimal else f"gap {res.gap}"
+        rows.append((f"MILP K={r.K} seed {seed} M-limb real-valued translate+x",
+                     f"{t:.2f} s, {state} with the tie-break, cost {res.best.cost:.6g}, "
+                     f"{res.stats.get('level_solves', 0)} level solves",
+                     f"without the levels: {tp:.2f} s (x{tp / t:.1f}); goal "
+                     f"{GOAL_S[r.K]:g} s"))
+    return rows
+
+
 def run() -> list[tuple[str, str, str]]:
-    return _enumeration_rows() + _milp_rows()
+    return _enumeration_rows() + _milp_rows() + _real_rows()
 
 
 if __name__ == "__main__":

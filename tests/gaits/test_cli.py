@@ -113,3 +113,18 @@ def test_max_std_infeasible(tmp_path: Path, capsys) -> None:
     save(random_rewards(2, 2, seed=1, with_std=True), f)
     code, out, err = run(capsys, "optimize", str(f), "--max-std", "0.01")
     assert code == 2 and "no gait has a cost std" in err and out == ""
+
+
+def test_native_stdout_goes_to_stderr_while_highs_runs(capfd) -> None:
+    # scipy's HiGHS prints a stray debug line on fd 1 on some MIPs; --json must stay JSON
+    import os
+
+    from host.gaits.milp import native_stdout_to_stderr
+
+    print("before", flush=True)
+    with native_stdout_to_stderr():
+        os.write(1, b"HighsMipSolverData::transformNewIntegerFeasibleSolution\n")
+    os.write(1, b"after\n")
+    out, err = capfd.readouterr()
+    assert out == "before\nafter\n"
+    assert err == "HighsMipSolverData::transformNewIntegerFeasibleSolution\n"

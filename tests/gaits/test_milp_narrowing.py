@@ -149,3 +149,82 @@ def test_the_heuristic_incumbent_respects_the_models_rows() -> None:
     assert out[0].mip_gap == pytest.approx(3 / (cost + 3))
     model.no_good(hc)
     assert incumbent() is None
+
+
+# ----------------------------------------------------------------- non-integral costs
+# Learned rewards are means: real numbers. Their levels are B - unit·g below the LP
+# bound B (no unit grid), and the tie search asks one level: a circuit of cost >= C?
+
+def _force_real(mp: pytest.MonkeyPatch, gaps: tuple[float, ...] = narrowing.REAL_GAPS
+                ) -> None:
+    mp.setattr(narrowing, "LEVELS_MIN_K", 2)
+    mp.setattr(narrowing, "REAL_GAPS", gaps)
+
+
+def _halves(seed: int, m: int, lo: int) -> object:
+    """Multiples of 0.5 in [-lo/2, lo/2]: not integral, and full of exact ties."""
+    r = rewards_from(seed, m, -lo, lo)
+    r.T = {a: v / 2 for a, v in r.T.items()}
+    return r
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([1, 3, 10]),
+       st.booleans(), st.sampled_from([narrowing.REAL_GAPS, (0.05,), (0.2, 0.5, 1.0, 3.0)]))
+def test_non_integral_levels_give_enumerations_answer(seed: int, m: int, lo: int,
+                                                      halves: bool, gaps) -> None:
+    """Uniform reals, or halves (ties everywhere: the tie search's level decides them);
+    gaps that find the optimum at some level, or one tiny gap whose refusal falls back to
+    the plain solve. Every task, the top 3 and custom weights."""
+    r = _halves(seed, m, lo) if halves else rewards_from(seed, m, -lo, lo, integer=False)
+    with pytest.MonkeyPatch.context() as mp:
+        _force_real(mp, gaps)
+        for task in TASKS:
+            agree(r, 1, task=task)
+        agree(r, 3, task="translate+x")
+        agree(r, 2, weights=WEIGHTS[seed % len(WEIGHTS)])
+
+
+@pytest.mark.parametrize("gaps, expect", [
+    (narrowing.REAL_GAPS, "levels"),  # found at a level below the LP bound
+    ((1e-9,), "none"),  # the one level is above the optimum: the plain solve
+])
+def test_non_integral_levels_each_way(monkeypatch: pytest.MonkeyPatch, gaps, expect: str
+                                      ) -> None:
+    r = rewards_from(3, 3, -10, 10, integer=False)
+    _force_real(monkeypatch, gaps)
+    e = optimize(r, "translate+x", top=1, method="enumerate")
+    res = optimize(r, "translate+x", top=1, method="milp")
+    assert res.stats["narrowing"] == expect
+    assert res.optimal and res.stats["tie_break_proven"]
+    assert res.best.states == e.best.states and res.best.cost == pytest.approx(e.best.cost)
+    # phase one's levels (or its one refused level) and the tie search's one level
+    assert res.stats["level_solves"] >= 2
+
+
+def test_k64_learned_looking_rewards_levels_agree_with_the_plain_solve(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """K = 64, the structured M-limb generator (real-valued, like learned means): the
+    levels' answer is the plain phase one's, circuit and cost (both then check ties with
+    the one level: without it the plain solve's tie search takes 20 s here)."""
+    from host.synthetic import limb_rewards
+
+    r = limb_rewards(6, 2, seed=3)
+    res = optimize(r, "translate+x", top=1, method="milp")
+    assert res.stats["narrowing"] == "levels" and res.optimal
+    monkeypatch.setattr(narrowing, "LEVELS_MIN_K", 99)
+    plain = optimize(r, "translate+x", top=1, method="milp")
+    assert plain.stats["narrowing"] == "none" and plain.optimal
+    assert res.best.states == plain.best.states
+    assert res.best.cost == pytest.approx(plain.best.cost)
+
+
+def test_a_time_limit_in_the_non_integral_levels_is_not_optimal() -> None:
+    """K = 64, the M-limb generator, seed 1 (15 s in all), stopped after 1 s: an
+    unproven circuit with a finite gap to the last refused level."""
+    from host.synthetic import limb_rewards
+
+    r = limb_rewards(6, 2, seed=1)
+    res = optimize(r, "translate+x", top=1, method="milp", time_limit=1.0)
+    assert not res.optimal and res.stats["narrowing"] == "levels"
+    assert len(res.best.states) >= 2 and res.gap is not None and 0 < res.gap < 0.1
