@@ -191,6 +191,8 @@ class CycleModel:
         self.upper: float | None = None  # the narrowing's bound on the optimum's cost
         # non-integral costs, the tie search: the least cost a circuit must have
         self.floor: float | None = None
+        # no circuit left (no-goods) costs more: the last proven one of --top N
+        self.ceiling: float | None = None
 
     # ----------------------------------------------------------------- model
     def _base_constraints(self):
@@ -587,6 +589,8 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
             gap = g if g is not None else None
         val = true_value(problem, cyc)
         found.append((cyc, val))
+        if ok:  # every circuit not yet found costs at most this
+            model.ceiling = exact_value(problem, cyc)
         if len(found) == 1:
             first_s = time.perf_counter() - t0
         model.no_good(cyc)

@@ -40,6 +40,10 @@ of that cost, so phase two (the tie-break) keeps them.
   [-10, 10], K = 32 seeds 0/1 5.4/86 -> 1.4/57 s. The phase-one levels paid at K = 64
   (seeds 0-3 in all 36.0 s against 47.1 s with a plain phase one) but not at K = 32
   (uniform reals seeds 0-7: 175 s against 172 s; M-limb seeds 0-3: 9.8 s against 8.4 s).
+* **--top N**: the next best costs at most the last one found, so its levels start there
+  (non-integral: gaps NEXT_GAPS, finer, since the runners-up are close). M-limb K = 64
+  seed 0, --top 5: 98 -> 58 s (levels from the LP bound each time, then from the last
+  found with REAL_GAPS: 72 s).
 
 A time limit: the narrowed solves stop at 80 % of it (at most 2 s early); when they have
 no circuit by then (K = 64 seed 3: refuting the second level takes 15-25 s), the
@@ -72,6 +76,7 @@ MAX_LEVELS = 8  # below floor(B) - MAX_LEVELS + 1 the plain solve takes over
 # non-integral costs: the levels' gaps below the LP bound B, in units of a fifth of the
 # median |arc value| (random [-10, 10]: about 1, as the integral levels' step)
 REAL_GAPS = (1, 2, 3, 4, 6, 8, 12, 16)
+NEXT_GAPS = (0.25, 0.5, 1, 2, 3, 4, 8, 16)  # below the last of --top N found
 REAL_LEVELS = True  # off: non-integral costs are solved plain (the bench's comparison)
 HAM_MARGIN = 1.0  # the split only when the other circuits' LP bound is this far below
 # of a time limit, the share (at most RESERVE_S) kept for a heuristic circuit in case the
@@ -178,7 +183,8 @@ def solution_of(model: CycleModel, cyc: tuple[int, ...]) -> np.ndarray:
 
 
 def level_plan(bound: float, integral: bool, unit: float = 1.0,
-               floor: float | None = None) -> list[tuple[float, float, float]]:
+               floor: float | None = None, gaps: tuple[float, ...] = REAL_GAPS
+               ) -> list[tuple[float, float, float]]:
     """The levels below the LP bound, as (cutoff, least cost wanted, bound on the optimum
     once the levels before were refuted). Integral costs: L = floor(B), floor(B) - 1, ...
     with the cutoff L - 0.5. Otherwise L = B - unit·g for g in REAL_GAPS (cutoff L), or
@@ -188,7 +194,7 @@ def level_plan(bound: float, integral: bool, unit: float = 1.0,
         return [(L - 0.5, L, L) for L in range(top, top - MAX_LEVELS, -1)]
     if floor is not None:
         return [(floor, floor, bound)]
-    levels = [bound - unit * g for g in REAL_GAPS]
+    levels = [bound - unit * g for g in gaps]
     return [(L, L, bound if n == 0 else levels[n - 1]) for n, L in enumerate(levels)]
 
 
@@ -211,7 +217,10 @@ def _levels(model: CycleModel, c: np.ndarray, deadline: float,
     unit = 1.0 if integral else level_unit(model, c)
     if floor is None:
         model.narrowing = "levels"
-    for cutoff, least, upper in level_plan(bound, integral, unit, floor):
+    # the next of --top N costs at most the last one found: the levels start there
+    top = bound if model.ceiling is None else min(bound, model.ceiling + tol)
+    gaps = REAL_GAPS if model.ceiling is None else NEXT_GAPS
+    for cutoff, least, upper in level_plan(top, integral, unit, floor, gaps):
         restore()
         out = np.flatnonzero(red > bound - least + tol)
         for a in out:  # at 0 in the LP: out of every such circuit; at 1: in every one

@@ -129,6 +129,13 @@ def _real_rows() -> list[tuple[str, str, str]]:
                      f"{res.stats.get('level_solves', 0)} level solves",
                      f"without the levels: {tp:.2f} s (x{tp / t:.1f}); goal "
                      f"{GOAL_S[r.K]:g} s"))
+        if r.K == 64 and seed == 0:  # the CLI's default --top 5
+            t5, res5 = _timed(lambda r=r: optimize(r, "translate+x", top=5, method="milp",
+                                                   time_limit=600))
+            rows.append(("  the same, --top 5 (the CLI default)",
+                         f"{t5:.2f} s, costs {', '.join(f'{g.cost:.6g}' for g in res5.ranked)}"
+                         f"{'' if res5.optimal else ' (not proven)'}",
+                         f"--top 1: {t:.2f} s"))
     return rows
 
 
