@@ -145,6 +145,27 @@ def narrowed_solve(model: CycleModel, c: np.ndarray, deadline: float,
     return out[0], out[1], restore
 
 
+def floor_solve(model: CycleModel, c: np.ndarray, deadline: float, floor: float):
+    """The best circuit of objective value >= ``floor`` (``CycleModel.solve_mip``'s (res,
+    cycles); none: res.x is None, status 2 when proven): one level, the arcs fixed that
+    such a circuit cannot use by the root LP's reduced costs, then restored."""
+    saved = (dict(model.lb_fix), dict(model.ub_fix))
+    try:
+        duals = root_duals(model, c)
+        if duals is not None:
+            bound, x, red = duals
+            red = red[: model.na]
+            for a in np.flatnonzero(red > bound - floor + 1e-6 * max(1.0, abs(bound))):
+                if x[a] > 0.5:
+                    model.lb_fix[int(a)] = 1.0
+                else:
+                    model.ub_fix[int(a)] = 0.0
+            model.levels += 1
+        return model.solve_mip(c, deadline, floor, exact=True)
+    finally:
+        model.lb_fix, model.ub_fix = saved
+
+
 def _heuristic_incumbent(model: CycleModel, res, deadline: float,
                          cost_of: Callable[[tuple[int, ...]], float]):
     """A heuristic circuit that satisfies the model (no-goods and rows included) as an

@@ -7,6 +7,14 @@ from above, and the circuit found gives a true value from below. Intervals whose
 bound does not beat the best circuit are dropped, the others split at the found V
 (a one-dimensional spatial branch and bound); it stops when no interval can beat
 the best by more than the tolerance, so the answer is exact.
+
+The best so far prunes inside the intervals too: it starts as the heuristic's circuit
+(the plain cost's, when the cap and the no-goods allow it), and each interval is solved
+only above it, as one level (``host.gaits.narrowing.floor_solve``: the arcs fixed that
+such a circuit cannot use). An interval whose solve runs out of time stays open (the
+answer is then unproven). Random [-10, 10] with std, --risk 1, K = 32 seeds 0/1:
+116/126 s -> 82/34 s with the levels, 64/14 s with the heuristic start as well; K = 16
+seeds 0-2: 5.1/3.0/2.6 -> 3.2/2.1/1.8 s (levels alone).
 """
 
 from __future__ import annotations
@@ -25,6 +33,7 @@ if TYPE_CHECKING:
 
 TOL = 1e-7
 MAX_SOLVES = 200
+PRUNE = True  # off: no heuristic start, every interval solved in full (the bench's baseline)
 
 
 def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
@@ -59,6 +68,8 @@ def _best(problem: Problem, exclude: list, deadline: float):
     if problem.objective.max_std is not None:
         vmax = min(vmax, problem.objective.max_std ** 2)
     best, best_val, solves = None, -math.inf, 0
+    if PRUNE:
+        best, best_val = _heuristic_start(problem, exclude, vmax, deadline)
     heap = [(-math.inf, 0.0, vmax)]  # (-upper bound, lo, hi)
     while heap and solves < MAX_SOLVES:
         neg_ub, lo, hi = heapq.heappop(heap)
@@ -67,8 +78,11 @@ def _best(problem: Problem, exclude: list, deadline: float):
         if time.perf_counter() > deadline:
             heapq.heappush(heap, (neg_ub, lo, hi))
             break
-        cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline)
+        cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline, best_val)
         solves += 1
+        if cyc is None and ub > -math.inf:  # the time ran out inside: still open
+            heapq.heappush(heap, (neg_ub, lo, hi))
+            break
         if cyc is None:
             continue
         val = true_value(problem, cyc)
@@ -85,7 +99,29 @@ def _best(problem: Problem, exclude: list, deadline: float):
     open_ub = max((-h[0] for h in heap), default=-math.inf)
     if open_ub <= best_val + TOL * max(1.0, abs(best_val)):
         return best, True, 0.0, solves
+    if not math.isfinite(open_ub):  # an interval was never solved: no bound on it
+        return best, False, None, solves
     return best, False, abs(open_ub - best_val) / max(abs(open_ub), 1e-9), solves
+
+
+def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: float):
+    """A heuristic circuit (the plain cost's) as the first best, when it is allowed (not
+    excluded, variance within the cap), so that even the first interval is solved only
+    above its value. (None, -inf) otherwise."""
+    from host.gaits.circuits import canonical
+    from host.gaits.heuristic import best_circuit
+    from host.gaits.milp import true_value
+
+    if problem.k < 3:
+        return None, -math.inf
+    t = problem.task
+    hc, _, pool = best_circuit(problem.T, t.a, t.b,
+                               deadline=min(deadline, time.perf_counter() + 1.0))
+    banned = {canonical(c) for c in exclude}
+    for cyc in [hc, *pool]:
+        if canonical(cyc) not in banned and _variance(problem, cyc) <= vmax + 1e-9:
+            return cyc, true_value(problem, cyc)
+    return None, -math.inf
 
 
 def _variance(problem: Problem, cyc: tuple[int, ...]) -> float:
@@ -94,9 +130,15 @@ def _variance(problem: Problem, cyc: tuple[int, ...]) -> float:
     return float(sum(problem.var[i, j] for i, j in arcs_of(cyc)))
 
 
-def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadline: float):
-    """Max cost - K·chord(V) with lo <= V <= hi: (cycle, its bound) or (None, -inf)."""
+def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadline: float,
+                    best_val: float = -math.inf):
+    """Max cost - K·chord(V) with lo <= V <= hi: (cycle, its bound), (None, -inf) when no
+    circuit there can matter, or (None, inf) when the time ran out before that was known.
+    With a best circuit so far (``best_val``) only a circuit whose chord value beats it
+    by more than the tolerance matters: one level at that value (the arcs fixed that
+    such a circuit cannot use), and none found prunes the interval."""
     from host.gaits.milp import CycleModel
+    from host.gaits.narrowing import floor_solve
 
     m = CycleModel(problem, mtz=True)
     va = problem.var[m.ai, m.aj]
@@ -108,9 +150,15 @@ def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadl
     intercept = math.sqrt(lo) - slope * lo
     c = m.objective(m.arc_value() - r * slope * va)
     m.separate_lp(c, deadline)
-    res, cycles = m.solve_mip(c, deadline)
-    if res.x is None or len(cycles) != 1:
-        return None, -math.inf
+    if PRUNE and math.isfinite(best_val):
+        floor = best_val + TOL * max(1.0, abs(best_val)) + r * intercept
+        res, cycles = floor_solve(m, c, deadline, floor)
+    else:
+        res, cycles = m.solve_mip(c, deadline)
+    if res.x is None:
+        return None, -math.inf if res.status == 2 else math.inf
+    if len(cycles) != 1:
+        return None, math.inf  # the time ran out with subtours only
     bound = -res.fun - r * intercept
     if res.status != 0 and res.mip_dual_bound is not None:
         bound = -res.mip_dual_bound - r * intercept

@@ -139,8 +139,33 @@ def _real_rows() -> list[tuple[str, str, str]]:
     return rows
 
 
+def _risk_rows() -> list[tuple[str, str, str]]:
+    """--risk 1 (mean - std) at K = 32 with the heuristic start and the interval levels
+    (host.gaits.risk) against every interval solved in full, both in this run."""
+    from host.gaits import risk
+
+    rows = []
+    for seed in (0, 1):
+        r = random_rewards(5, 2, seed=seed, with_std=True)
+        t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
+                                             risk=1.0, time_limit=300))
+        risk.PRUNE = False
+        try:
+            tp, plain = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
+                                                    risk=1.0, time_limit=300))
+        finally:
+            risk.PRUNE = True
+        same = abs(plain.best.cost - res.best.cost) <= 1e-7 * max(1.0, abs(res.best.cost))
+        assert same or not (res.optimal and plain.optimal)
+        state = "proven optimal" if res.optimal else f"gap {res.gap}"
+        rows.append((f"MILP K=32 seed {seed} random [-10,10] --risk 1 (mean - std)",
+                     f"{t:.2f} s, {state}, value {res.best.cost:.6g}",
+                     f"every interval solved in full: {tp:.2f} s (x{tp / t:.1f})"))
+    return rows
+
+
 def run() -> list[tuple[str, str, str]]:
-    return _enumeration_rows() + _milp_rows() + _real_rows()
+    return _enumeration_rows() + _milp_rows() + _real_rows() + _risk_rows()
 
 
 if __name__ == "__main__":

@@ -7,7 +7,10 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
+from host.errors import UsageError
 from host.gaits import optimize
 from host.gaits.circuits import arcs_of, circuits
 from host.gaits.se2 import compose
@@ -107,3 +110,35 @@ def test_pairwise_orders_match_an_independent_ranking() -> None:
                 J = sums(r, c, ("Tx", "Ty", "Ttheta"))
                 ref.append(-J[1] - abs(J[0]) - abs(J[2]))
     assert sorted(ref, reverse=True) == [g.cost for g in res.ranked]
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([0.5, 1.5, 4.0]),
+       st.sampled_from([None, 3.0, 6.0]))
+def test_risk_milp_agrees_with_enumeration(seed: int, m: int, risk: float,
+                                           max_std: float | None) -> None:
+    """mean - K·std by the sqrt's chords (each interval after the first solved only
+    above the best so far, one level with the arcs fixed that it cannot use): the
+    enumeration's top 3 values at K = 4 and 8, with and without a --max-std cap."""
+    r = random_rewards(m, 2, seed=seed, with_std=True)
+    kw = {"risk": risk, "max_std": max_std, "top": 3}
+    try:
+        e = optimize(r, "translate+x", method="enumerate", **kw)
+    except UsageError:  # the cap leaves no gait: the MILP must say so too
+        with pytest.raises(UsageError):
+            optimize(r, "translate+x", method="milp", **kw)
+        return
+    res = optimize(r, "translate+x", method="milp", **kw)
+    assert res.optimal
+    assert [round(g.cost, 7) for g in res.ranked] == [round(g.cost, 7) for g in e.ranked]
+
+
+def test_risk_time_limit_is_unproven_with_the_best_so_far() -> None:
+    """K = 32, --risk 1, stopped after 2 s: the intervals still open make it unproven (an
+    interval whose solve ran out is not dropped as if it held nothing), and the answer is
+    the best circuit so far (the heuristic's, at least)."""
+    r = random_rewards(5, 2, seed=0, with_std=True)
+    res = optimize(r, "translate+x", risk=1.0, top=1, method="milp", time_limit=2.0)
+    assert not res.optimal
+    assert len(res.best.states) >= 2
+    assert res.gap is None or 0 < res.gap < 1
