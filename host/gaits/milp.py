@@ -117,7 +117,7 @@ from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse.csgraph import maximum_flow
 
 from host.gaits.circuits import arcs_of, canonical
-from host.gaits.narrowing import narrowed_solve
+from host.gaits.narrowing import floor_solve, narrowed_solve
 from host.gaits.objective import Problem
 from host.gaits.result import TIE_TOL, ties
 
@@ -193,6 +193,8 @@ class CycleModel:
         self.floor: float | None = None
         # no circuit left (no-goods) costs more: the last proven one of --top N
         self.ceiling: float | None = None
+        # per second, the tie search: the rate a tie must reach
+        self.tie_rate: float | None = None
 
     # ----------------------------------------------------------------- model
     def _base_constraints(self):
@@ -661,6 +663,8 @@ def _keep_ties(model: CycleModel, ref: tuple[tuple[int, ...], float],
         return
     floor = 0.0 if lam else value
     model.add_row(-c, floor - 1e-6 * max(1.0, abs(floor)), np.inf)
+    if lam:
+        model.tie_rate = lam
     if not lam:
         model.floor = floor - 1e-6 * max(1.0, abs(floor))
 
@@ -777,7 +781,8 @@ def best_cycle(model: CycleModel, deadline: float):
     return _solve_linear(model, 0.0, deadline)
 
 
-def _solve_linear(model: CycleModel, lam: float, deadline: float):
+def _solve_linear(model: CycleModel, lam: float, deadline: float,
+                  floor: float | None = None, order: bool = True):
     """Best circuit of max a·J - b·|J| - lam·D: LP-separated cuts, then HiGHS.
 
     With integral costs in two phases: the best cost C (t integral, so HiGHS prunes every
@@ -800,6 +805,9 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
         res, cycles, restore = narrowed_solve(model, c, deadline,
                                               lambda cy: exact_value(model.p, cy),
                                               integral=False, floor=model.floor)
+    elif floor is not None and not model.tie_mode:  # Dinkelbach: only a better rate
+        res, cycles = floor_solve(model, c, deadline, floor)
+        restore = _nothing
     else:
         res, cycles = model.solve_mip(c, deadline, model.cutoff,
                                       options=LEX_OPTIONS if model.tie_mode else None)
@@ -812,7 +820,7 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float):
             proven = res.status == 0
             if proven and model.cost_proven_at is None:
                 model.cost_proven_at = time.perf_counter()
-            if proven and two_phase and not model.tie_mode:
+            if proven and two_phase and not model.tie_mode and order:
                 model.progress(f"cost {exact_value(model.p, cycles[0]):g} proven optimal: "
                                "the tie-break")
                 # the narrowing's bounds and rows hold for every circuit of this cost
@@ -947,15 +955,30 @@ def _dinkelbach(model: CycleModel, deadline: float):
     """max N(x)/D(x) by Dinkelbach: solve max N - lam·D, lam <- N/D, until the max is 0.
 
     lam starts at the ratio of the first solution (lam = 0 solve), so each lam is the
-    ratio of a feasible circuit and the sequence increases to the optimum."""
+    ratio of a feasible circuit and the sequence increases to the optimum. After the
+    first, a solve only asks for a circuit of N - lam·D above the tolerance (one level,
+    ``host.gaits.narrowing.floor_solve``): none proves the last one optimal; the first
+    circuit skips phase two (its tie-break does not matter), and the tie search is one
+    such level at the optimal rate. Random [-10, 10] with durations, K = 32 seed 0:
+    84-94 -> 53 s (its first solve, 8 s, only gives rate 23.9 of the optimum's 51.7);
+    K = 16 seeds 0-2: 8.1/8.7/4.7 -> 5.8/8.4/3.2 s."""
+    if model.tie_rate is not None:  # the tie search: another circuit of this rate?
+        return _solve_linear(model, model.tie_rate, deadline, -1e-6)
     lam = None
     best = None
+    tol = 0.0
     for _ in range(60):
-        cyc, proven, gap, status = _solve_linear(model, lam or 0.0, deadline)
+        floor = None if lam is None else tol
+        # the first circuit only starts lam: its tie-break does not matter
+        cyc, proven, gap, status = _solve_linear(model, lam or 0.0, deadline, floor,
+                                                 order=False)
+        if cyc is None and status == "infeasible" and best is not None:
+            return best, True, 0.0, "ok"  # nothing beats the last rate
         if cyc is None:
             return (best, False, None, "limit") if best else (None, False, None, status)
         J, V, D = model.p.sums(arcs_of(cyc))
         num = float(model.p.task.cost(J))
+        tol = 1e-9 * max(1.0, abs(num))
         best = cyc
         if not proven:
             return cyc, False, gap, "ok"

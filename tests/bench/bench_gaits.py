@@ -164,8 +164,27 @@ def _risk_rows() -> list[tuple[str, str, str]]:
     return rows
 
 
+def _per_second_rows() -> list[tuple[str, str, str]]:
+    """--per-second (Dinkelbach) at K = 16 and 32, next to the plain cost's solve of the
+    same instance in this run: what the rate costs over the cost."""
+    rows = []
+    for m, seed in ((4, 0), (5, 0)):
+        r = random_rewards(m, 2, seed=seed, with_durations=True)
+        t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
+                                             per_second=True, time_limit=300))
+        tc, _ = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
+                                            time_limit=300))
+        state = "proven optimal" if res.optimal else f"gap {res.gap}"
+        rows.append((f"MILP K={r.K} seed {seed} random [-10,10] --per-second",
+                     f"{t:.2f} s, {state}, {res.best.cost:.6g} per s, "
+                     f"{res.stats.get('solves')} solves",
+                     f"the cost alone (no rate): {tc:.2f} s"))
+    return rows
+
+
 def run() -> list[tuple[str, str, str]]:
-    return _enumeration_rows() + _milp_rows() + _real_rows() + _risk_rows()
+    return (_enumeration_rows() + _milp_rows() + _real_rows() + _risk_rows()
+            + _per_second_rows())
 
 
 if __name__ == "__main__":

@@ -142,3 +142,19 @@ def test_risk_time_limit_is_unproven_with_the_best_so_far() -> None:
     assert not res.optimal
     assert len(res.best.states) >= 2
     assert res.gap is None or 0 < res.gap < 1
+
+
+@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.booleans())
+def test_per_second_milp_agrees_with_enumeration(seed: int, m: int, ties: bool) -> None:
+    """Dinkelbach with each solve only above the last rate, the first one's tie-break
+    skipped and the tie search as one level: the enumeration's top 2 at K = 4 and 8
+    (with ``ties``, durations all 0.5 s: rates tie whenever costs and lengths do)."""
+    r = random_rewards(m, 2, seed=seed, with_durations=True, low=-3, high=3)
+    if ties:
+        r.duration_s = 0.5 * (1 - np.eye(r.K))
+    e = optimize(r, "translate+x", per_second=True, method="enumerate", top=2)
+    res = optimize(r, "translate+x", per_second=True, method="milp", top=2)
+    assert res.optimal
+    assert [g.states for g in res.ranked] == [g.states for g in e.ranked]
+    assert np.allclose([g.cost for g in res.ranked], [g.cost for g in e.ranked])
