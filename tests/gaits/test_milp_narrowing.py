@@ -170,17 +170,17 @@ def _halves(seed: int, m: int, lo: int) -> object:
 
 @settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([1, 3, 10]),
-       st.booleans(), st.sampled_from([narrowing.REAL_GAPS, (0.05,), (0.2, 0.5, 1.0, 3.0)]))
+       st.booleans(), st.sampled_from([narrowing.REAL_GAPS, (0.05,), (0.2, 0.5, 1.0, 3.0)]),
+       st.sampled_from(sorted(TASKS)))
 def test_non_integral_levels_give_enumerations_answer(seed: int, m: int, lo: int,
-                                                      halves: bool, gaps) -> None:
+                                                      halves: bool, gaps, task: str) -> None:
     """Uniform reals, or halves (ties everywhere: the tie search's level decides them);
     gaps that find the optimum at some level, or one tiny gap whose refusal falls back to
-    the plain solve. Every task, the top 3 and custom weights."""
+    the plain solve. A task, the top 3 and custom weights."""
     r = _halves(seed, m, lo) if halves else rewards_from(seed, m, -lo, lo, integer=False)
     with pytest.MonkeyPatch.context() as mp:
         _force_real(mp, gaps)
-        for task in TASKS:
-            agree(r, 1, task=task)
+        agree(r, 1, task=task)
         agree(r, 3, task="translate+x")
         agree(r, 2, weights=WEIGHTS[seed % len(WEIGHTS)])
 

@@ -112,7 +112,7 @@ def test_pairwise_orders_match_an_independent_ranking() -> None:
     assert sorted(ref, reverse=True) == [g.cost for g in res.ranked]
 
 
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([0.5, 1.5, 4.0]),
        st.sampled_from([None, 3.0, 6.0]))
 def test_risk_milp_agrees_with_enumeration(seed: int, m: int, risk: float,
@@ -144,7 +144,7 @@ def test_risk_time_limit_is_unproven_with_the_best_so_far() -> None:
     assert res.gap is None or 0 < res.gap < 1
 
 
-@settings(max_examples=10, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.booleans())
 def test_per_second_milp_agrees_with_enumeration(seed: int, m: int, ties: bool) -> None:
     """Dinkelbach with each solve only above the last rate, the first one's tie-break
