@@ -154,16 +154,23 @@ def floor_solve(model: CycleModel, c: np.ndarray, deadline: float, floor: float)
         duals = root_duals(model, c)
         if duals is not None:
             bound, x, red = duals
-            red = red[: model.na]
-            for a in np.flatnonzero(red > bound - floor + 1e-6 * max(1.0, abs(bound))):
-                if x[a] > 0.5:
-                    model.lb_fix[int(a)] = 1.0
-                else:
-                    model.ub_fix[int(a)] = 0.0
+            fix_arcs(model, x, red[: model.na] > bound - floor + 1e-6 * max(1.0, abs(bound)))
             model.levels += 1
         return model.solve_mip(c, deadline, floor, exact=True)
     finally:
         model.lb_fix, model.ub_fix = saved
+
+
+def fix_arcs(model: CycleModel, x: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    """Fix the arcs in ``mask`` where the LP has them (at 0: out of every circuit the
+    level wants; at 1: in every one); returns their indices."""
+    out = np.flatnonzero(mask)
+    for a in out:
+        if x[a] > 0.5:
+            model.lb_fix[int(a)] = 1.0
+        else:
+            model.ub_fix[int(a)] = 0.0
+    return out
 
 
 def _heuristic_incumbent(model: CycleModel, res, deadline: float,
@@ -243,12 +250,7 @@ def _levels(model: CycleModel, c: np.ndarray, deadline: float,
     gaps = REAL_GAPS if model.ceiling is None else NEXT_GAPS
     for cutoff, least, upper in level_plan(top, integral, unit, floor, gaps):
         restore()
-        out = np.flatnonzero(red > bound - least + tol)
-        for a in out:  # at 0 in the LP: out of every such circuit; at 1: in every one
-            if x[a] > 0.5:
-                model.lb_fix[int(a)] = 1.0
-            else:
-                model.ub_fix[int(a)] = 0.0
+        out = fix_arcs(model, x, red > bound - least + tol)
         model.levels += 1
         model.upper = upper  # every level above was refuted
         model.progress(f"is there a circuit of cost >= {least:.6g}? (LP bound {bound:.2f}, "
