@@ -116,6 +116,7 @@ import scipy.sparse as sp
 from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse.csgraph import maximum_flow
 
+from host.gaits import narrowing
 from host.gaits.circuits import arcs_of, canonical
 from host.gaits.narrowing import floor_solve, narrowed_solve
 from host.gaits.objective import Problem
@@ -798,16 +799,18 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float,
         # rounds, 2.4 s, saved its MIP only 1.1 s)
     two_phase = model.integral_costs(c, lam)
     model.int_t = two_phase
+    if floor is None and narrowing.REAL_LEVELS:
+        floor = model.floor  # non-integral ties: another circuit of the optimum's cost?
     if two_phase and not model.tie_mode:  # the plain solve below K = 17
         res, cycles, restore = narrowed_solve(model, c, deadline,
                                               lambda cy: exact_value(model.p, cy))
+    elif floor is not None and not model.tie_mode:  # a tie, a better rate, or none
+        res, cycles = floor_solve(model, c, deadline, floor)
+        restore = _nothing
     elif not two_phase and lam == 0 and not model.p.objective.per_second:
         res, cycles, restore = narrowed_solve(model, c, deadline,
                                               lambda cy: exact_value(model.p, cy),
-                                              integral=False, floor=model.floor)
-    elif floor is not None and not model.tie_mode:  # Dinkelbach: only a better rate
-        res, cycles = floor_solve(model, c, deadline, floor)
-        restore = _nothing
+                                              integral=False)
     else:
         res, cycles = model.solve_mip(c, deadline, model.cutoff,
                                       options=LEX_OPTIONS if model.tie_mode else None)

@@ -110,13 +110,11 @@ def root_duals(model: CycleModel, c: np.ndarray,
 
 
 def narrowed_solve(model: CycleModel, c: np.ndarray, deadline: float,
-                   cost_of: Callable[[tuple[int, ...]], float], integral: bool = True,
-                   floor: float | None = None):
+                   cost_of: Callable[[tuple[int, ...]], float], integral: bool = True):
     """Phase one: (res, cycles, restore) like ``CycleModel.solve_mip``'s (res, cycles),
     and a function that removes the bounds and rows the narrowing left for phase two.
-    ``integral``: the costs are integers (levels a unit apart). Non-integral costs are
-    narrowed by levels from LEVELS_MIN_K up, and with ``floor`` (the tie search: only
-    circuits of cost >= floor are wanted) at any K by that one level."""
+    ``integral``: the costs are integers (levels a unit apart); non-integral costs are
+    narrowed by levels from LEVELS_MIN_K up (their tie search: ``floor_solve``)."""
     saved = (dict(model.lb_fix), dict(model.ub_fix), len(model.extra))
 
     def restore() -> None:
@@ -128,16 +126,15 @@ def narrowed_solve(model: CycleModel, c: np.ndarray, deadline: float,
     model.upper = None
     out = None
     if not integral:
-        if REAL_LEVELS and (floor is not None or model.k >= LEVELS_MIN_K):
-            out = _levels(model, c, inner, restore, integral=False, floor=floor)
+        if REAL_LEVELS and model.k >= LEVELS_MIN_K:
+            out = _levels(model, c, inner, restore, integral=False)
     elif model.k >= LEVELS_MIN_K:
         out = _levels(model, c, inner, restore)
     elif model.k >= HAM_MIN_K:
         out = _hamiltonian_split(model, c, inner, restore, cost_of)
     if out is None:
         restore()
-        if floor is None:  # the tie search's level keeps how phase one was narrowed
-            model.narrowing = "none"
+        model.narrowing = "none"
         out = model.solve_mip(c, deadline)
     elif out[0].x is None and out[0].status != 2:  # the time ran out before any circuit
         restore()
@@ -211,17 +208,13 @@ def solution_of(model: CycleModel, cyc: tuple[int, ...]) -> np.ndarray:
 
 
 def level_plan(bound: float, integral: bool, unit: float = 1.0,
-               floor: float | None = None, gaps: tuple[float, ...] = REAL_GAPS
-               ) -> list[tuple[float, float, float]]:
+               gaps: tuple[float, ...] = REAL_GAPS) -> list[tuple[float, float, float]]:
     """The levels below the LP bound, as (cutoff, least cost wanted, bound on the optimum
     once the levels before were refuted). Integral costs: L = floor(B), floor(B) - 1, ...
-    with the cutoff L - 0.5. Otherwise L = B - unit·g for g in REAL_GAPS (cutoff L), or
-    the one level ``floor``."""
+    with the cutoff L - 0.5. Otherwise L = B - unit·g for g in ``gaps`` (cutoff L)."""
     if integral:
         top = math.floor(bound + 1e-6 * max(1.0, abs(bound)))
         return [(L - 0.5, L, L) for L in range(top, top - MAX_LEVELS, -1)]
-    if floor is not None:
-        return [(floor, floor, bound)]
     levels = [bound - unit * g for g in gaps]
     return [(L, L, bound if n == 0 else levels[n - 1]) for n, L in enumerate(levels)]
 
@@ -234,8 +227,7 @@ def level_unit(model: CycleModel, c: np.ndarray) -> float:
 
 
 def _levels(model: CycleModel, c: np.ndarray, deadline: float,
-            restore: Callable[[], None], integral: bool = True,
-            floor: float | None = None):
+            restore: Callable[[], None], integral: bool = True):
     duals = root_duals(model, c)
     if duals is None:
         return None  # the plain solve says why (infeasible, or the LP failed)
@@ -243,12 +235,11 @@ def _levels(model: CycleModel, c: np.ndarray, deadline: float,
     red = red[: model.na]
     tol = 1e-6 * max(1.0, abs(bound))
     unit = 1.0 if integral else level_unit(model, c)
-    if floor is None:
-        model.narrowing = "levels"
+    model.narrowing = "levels"
     # the next of --top N costs at most the last one found: the levels start there
     top = bound if model.ceiling is None else min(bound, model.ceiling + tol)
     gaps = REAL_GAPS if model.ceiling is None else NEXT_GAPS
-    for cutoff, least, upper in level_plan(top, integral, unit, floor, gaps):
+    for cutoff, least, upper in level_plan(top, integral, unit, gaps):
         restore()
         out = fix_arcs(model, x, red > bound - least + tol)
         model.levels += 1
@@ -256,9 +247,8 @@ def _levels(model: CycleModel, c: np.ndarray, deadline: float,
         model.progress(f"is there a circuit of cost >= {least:.6g}? (LP bound {bound:.2f}, "
                        f"{len(out)} of {model.na} arcs fixed)")
         res, cycles = model.solve_mip(c, deadline, cutoff, exact=True)
-        if res.x is not None or res.status != 2 or floor is not None:
-            # the optimum (proven when status 0), the time ran out, or none >= floor
-            return res, cycles
+        if res.x is not None or res.status != 2:
+            return res, cycles  # the optimum (proven when status 0), or the time ran out
     restore()
     return None
 
