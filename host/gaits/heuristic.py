@@ -316,4 +316,79 @@ def best_circuit(T: np.ndarray, a, b, seed: int = 0, rounds: int = 40,  # noqa: 
     return ranked[0], float(best_v), ranked
 
 
-__all__ = ["best_circuit", "circuit_cost"]
+def circuit_rate(T: np.ndarray, a, b, D: np.ndarray, cycle) -> float:  # noqa: N803
+    """Cost per second of one circuit: cost(J) / the sum of its transitions' times D."""
+    c = np.asarray(cycle, dtype=int)
+    return circuit_cost(T, a, b, c) / float(D[c, np.roll(c, -1)].sum())
+
+
+def _short_cycles(T: np.ndarray, a, b, D: np.ndarray, n: int) -> list[np.ndarray]:  # noqa: N803
+    """The n best circuits of two and three states by rate (all of them scored)."""
+    k = T.shape[1]
+    i, j = np.triu_indices(k, 1)
+    out = [(np.stack([i, j], axis=1), T[:, i, j] + T[:, j, i], D[i, j] + D[j, i])]
+    if k >= 3:
+        g = np.array(np.meshgrid(np.arange(k), np.arange(k), np.arange(k), indexing="ij"))
+        g = g.reshape(3, -1)
+        g = g[:, (g[0] < g[1]) & (g[0] < g[2]) & (g[1] != g[2])]  # smallest state first
+        x, y, z = g
+        out.append((g.T, T[:, x, y] + T[:, y, z] + T[:, z, x], D[x, y] + D[y, z] + D[z, x]))
+    cyc = np.concatenate([np.pad(c, ((0, 0), (0, 3 - c.shape[1])), constant_values=-1)
+                          for c, _, _ in out])
+    J = np.concatenate([j for _, j, _ in out], axis=1)
+    rate = (a @ J - b @ np.abs(J)) / np.concatenate([d for _, _, d in out])
+    top = np.argsort(-rate)[:n]
+    return [cyc[t][cyc[t] >= 0] for t in top]
+
+
+def best_ratio_circuits(T: np.ndarray, a, b, D: np.ndarray,  # noqa: N803
+                        deadline: float, starts: int = 8, seed: int = 0
+                        ) -> list[tuple[int, ...]]:
+    """Good circuits for the rate cost(J) / D (--per-second), best rate first.
+
+    Starts: the best circuits of two and three states by rate (all scored) and the plain
+    cost's local optima from cycle covers. Then Dinkelbach on the local search above:
+    each start improved on cost(J) - lam·D (the cycle time as a fourth axis, weight
+    -lam) with lam the best rate so far, and kicked while the time lasts, lam updated
+    after every search. Every circuit met on the way is returned (canonical), so that a
+    caller with more constraints can take the first it allows. Up to ``deadline``
+    (``time.perf_counter``), which bounds the kicks, not the first round of searches."""
+    T = np.asarray(T, dtype=float)
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    D = np.asarray(D, dtype=float)
+    k = T.shape[1]
+    if k < 2:
+        raise ValueError("a circuit needs at least two states")
+    T4 = np.concatenate([T, D[None]])
+    b4 = np.append(b, 0.0)
+    rng = np.random.default_rng(seed)
+    found: set[tuple[int, ...]] = set()
+    cands = _short_cycles(T, a, b, D, starts)
+    lam = max(circuit_rate(T, a, b, D, c) for c in cands)
+    max_moves = 8 * k
+
+    def search(c: np.ndarray) -> np.ndarray:
+        nonlocal lam
+        c = _Search(T4, np.append(a, -lam), b4).local_search(c, max_moves)
+        found.add(canonical(c))
+        lam = max(lam, circuit_rate(T, a, b, D, c))
+        return c
+
+    cands = [search(c) for c in cands]
+    for _ in range(16):  # cycle covers of cost - lam·D, searched, until lam stops growing
+        before = lam
+        a4 = np.append(a, -lam)
+        cands += [search(c) for c in _assignment_starts(T4, a4, b4, grid=3)]
+        if lam <= before + IMPROVE_TOL * max(1.0, abs(before)) or \
+                time.perf_counter() >= deadline:
+            break
+    best = max(cands, key=lambda c: circuit_rate(T, a, b, D, c))
+    while time.perf_counter() < deadline:  # kicks from the best
+        c2 = search(_Search(T4, np.append(a, -lam), b4).kick(best, rng))
+        if circuit_rate(T, a, b, D, c2) >= circuit_rate(T, a, b, D, best):
+            best = c2
+    return sorted(found, key=lambda c: (-circuit_rate(T, a, b, D, c), len(c), c))
+
+
+__all__ = ["best_circuit", "best_ratio_circuits", "circuit_cost", "circuit_rate"]

@@ -118,6 +118,7 @@ from scipy.sparse.csgraph import maximum_flow
 
 from host.gaits import narrowing
 from host.gaits.circuits import arcs_of, canonical
+from host.gaits.heuristic import best_ratio_circuits
 from host.gaits.narrowing import floor_solve, narrowed_solve
 from host.gaits.objective import Problem
 from host.gaits.result import TIE_TOL, ties
@@ -125,6 +126,12 @@ from host.gaits.result import TIE_TOL, ties
 EPS = 1e-6
 MAX_LP_ROUNDS = 60
 MAX_TIES = 32
+RATIO_START_S = 0.25  # --per-second: the heuristic start's time is this + K / 64 s
+TIE_SLACK = 1e-6  # --per-second: a circuit of N - rate·D >= -TIE_SLACK ties at that rate
+# --per-second: the heuristic start and the proof merged with the tie search (off: the
+# best-cost circuit's rate first, then only better rates, the tie search apart; the
+# bench's comparison)
+RATIO_MERGED = True
 LEX_MAX_K = 16  # the lexicographic first solve up to this K (measured slower at K = 32)
 # HiGHS trusts a pseudocost after 1 branching (default 8 strong-branching tries) from this
 # K on: measured K = 32 seeds 0-2 6.8/2.3/3.4 s -> 4.9/2.5/3.5 s, K = 64 seeds 0-1
@@ -640,9 +647,11 @@ def _keep_ties(model: CycleModel, ref: tuple[tuple[int, ...], float],
     same rate, cost - rate·D >= 0)."""
     cyc, value = ref
     p = model.p
-    lam = value if p.objective.per_second else 0.0
+    per_second = p.objective.per_second
+    lam = value if per_second else 0.0
     c = model.objective(model.arc_value(lam))
-    if model.integral_costs(c, lam):
+    # per second, circuits of one rate can differ in cost and length (even at rate 0)
+    if not per_second and model.integral_costs(c, lam):
         # a tie has ref's cost (a cutoff: HiGHS prunes every node whose bound is below
         # it, no dense row in the LP) and ref's tie key: the same length and first state
         # r (and with r = 0 the same second state), fixed by bounds and one row. The
@@ -662,12 +671,12 @@ def _keep_ties(model: CycleModel, ref: tuple[tuple[int, ...], float],
             if j != r0:
                 model.ub_fix[model.arc_index(r0, j)] = 0.0
         return
-    floor = 0.0 if lam else value
-    model.add_row(-c, floor - 1e-6 * max(1.0, abs(floor)), np.inf)
-    if lam:
+    if per_second:  # cost - rate·D >= -TIE_SLACK
+        model.add_row(-c, -TIE_SLACK, np.inf)
         model.tie_rate = lam
-    if not lam:
-        model.floor = floor - 1e-6 * max(1.0, abs(floor))
+        return
+    model.floor = value - 1e-6 * max(1.0, abs(value))
+    model.add_row(-c, model.floor, np.inf)
 
 
 def lexicographic_ok(model: CycleModel) -> bool:
@@ -801,12 +810,12 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float,
     model.int_t = two_phase
     if floor is None and narrowing.REAL_LEVELS:
         floor = model.floor  # non-integral ties: another circuit of the optimum's cost?
-    if two_phase and not model.tie_mode:  # the plain solve below K = 17
-        res, cycles, restore = narrowed_solve(model, c, deadline,
-                                              lambda cy: exact_value(model.p, cy))
-    elif floor is not None and not model.tie_mode:  # a tie, a better rate, or none
+    if floor is not None and not model.tie_mode:  # a tie, a better rate, or none
         res, cycles = floor_solve(model, c, deadline, floor)
         restore = _nothing
+    elif two_phase and not model.tie_mode:  # the plain solve below K = 17
+        res, cycles, restore = narrowed_solve(model, c, deadline,
+                                              lambda cy: exact_value(model.p, cy))
     elif not two_phase and lam == 0 and not model.p.objective.per_second:
         res, cycles, restore = narrowed_solve(model, c, deadline,
                                               lambda cy: exact_value(model.p, cy),
@@ -957,39 +966,78 @@ def _rel_gap(bound: float, value: float) -> float:
 def _dinkelbach(model: CycleModel, deadline: float):
     """max N(x)/D(x) by Dinkelbach: solve max N - lam·D, lam <- N/D, until the max is 0.
 
-    lam starts at the ratio of the first solution (lam = 0 solve), so each lam is the
-    ratio of a feasible circuit and the sequence increases to the optimum. After the
-    first, a solve only asks for a circuit of N - lam·D above the tolerance (one level,
-    ``host.gaits.narrowing.floor_solve``): none proves the last one optimal; the first
-    circuit skips phase two (its tie-break does not matter), and the tie search is one
-    such level at the optimal rate. Random [-10, 10] with durations, K = 32 seed 0:
-    84-94 -> 53 s (its first solve, 8 s, only gives rate 23.9 of the optimum's 51.7);
-    K = 16 seeds 0-2: 8.1/8.7/4.7 -> 5.8/8.4/3.2 s."""
+    lam starts at the rate of a heuristic circuit (``_ratio_start``) that the model allows,
+    or else at that of the best-cost circuit (a lam = 0 solve, its tie-break skipped), so
+    each lam is the rate of a feasible circuit and the sequence increases to the optimum.
+    Each later solve asks only for a circuit of N - lam·D >= -TIE_SLACK other than the
+    one of rate lam (one level, ``host.gaits.narrowing.floor_solve``, and a no-good): one
+    above the tolerance is a better rate; none proves the last circuit optimal and
+    without a tie (``model.unique``: solve_top needs no tie search); one in between is a
+    tie, which solve_top's tie search then collects. So the proof and the tie search are
+    one solve. Random [-10, 10] with durations, translate+x: the lam = 0 start, whose
+    solve (8 s at K = 32 seed 0) only gave rate 23.9 of the optimum's 51.7, then a
+    solve per rate, the proof and the tie search, took at K = 16 seeds 0-2 6.2/8.9/3.0 s
+    and at K = 32 seeds 0-3 57.7/29.0/27.2/50.3 s; the heuristic start (rate 51.3 in
+    about 0.4 s there) and the merged proof: 1.7/2.7/1.2 s and 18.3/9.4/20.9/19.0 s,
+    the same answers (1-3 solves instead of 5-7); K = 64 seed 0 300 s unproven -> 50 s."""
     if model.tie_rate is not None:  # the tie search: another circuit of this rate?
-        return _solve_linear(model, model.tie_rate, deadline, -1e-6)
-    lam = None
-    best = None
-    tol = 0.0
+        return _solve_linear(model, model.tie_rate, deadline, -TIE_SLACK, order=False)
+    merged = RATIO_MERGED
+    best = _ratio_start(model, deadline) if merged else None
+    if best is None:  # the first circuit only starts lam: its tie-break does not matter
+        best, proven, gap, status = _solve_linear(model, 0.0, deadline, order=False)
+        if best is None or not proven:
+            return best, proven, gap, status
+    lam = _rate(model, best)
     for _ in range(60):
-        floor = None if lam is None else tol
-        # the first circuit only starts lam: its tie-break does not matter
-        cyc, proven, gap, status = _solve_linear(model, lam or 0.0, deadline, floor,
-                                                 order=False)
-        if cyc is None and status == "infeasible" and best is not None:
-            return best, True, 0.0, "ok"  # nothing beats the last rate
-        if cyc is None:
-            return (best, False, None, "limit") if best else (None, False, None, status)
-        J, V, D = model.p.sums(arcs_of(cyc))
-        num = float(model.p.task.cost(J))
-        tol = 1e-9 * max(1.0, abs(num))
-        best = cyc
-        if not proven:
-            return cyc, False, gap, "ok"
-        if lam is not None and num - lam * D <= 1e-9 * max(1.0, abs(num)):
-            return cyc, True, 0.0, "ok"
-        lam = num / D
         model.progress(f"per second: {lam:.4g} per s reached, is there more?")
+        n0 = len(model.extra)
+        if merged:  # any other circuit that ties or beats it
+            model.no_good(best)
+            floor = -TIE_SLACK
+        else:  # only a better one
+            floor = 1e-9 * max(1.0, abs(lam * model.p.sums(arcs_of(best))[2]))
+        try:
+            cyc, proven, gap, status = _solve_linear(model, lam, deadline, floor,
+                                                     order=False)
+        finally:
+            del model.extra[n0:]
+        value = None
+        if cyc is not None:
+            J, _, D = model.p.sums(arcs_of(cyc))
+            num = float(model.p.task.cost(J))
+            value = num - lam * D
+        if value is not None and value > 1e-9 * max(1.0, abs(num)):
+            best, lam = cyc, num / D  # a better rate
+            if not proven:
+                return best, False, gap, "ok"
+            continue
+        if cyc is None and status == "limit" or cyc is not None and not proven:
+            return best, False, None, "ok"  # the time ran out: lam is not proven
+        # nothing else reaches the tie slack (no tie: no tie search), or a tie
+        model.unique = merged and (value is None or value < -TIE_SLACK)
+        model.probe_ties = []
+        return best, True, 0.0, "ok"
     return best, False, None, "ok"
+
+
+def _rate(model: CycleModel, cyc: tuple[int, ...]) -> float:
+    J, _, D = model.p.sums(arcs_of(cyc))
+    return float(model.p.task.cost(J)) / D
+
+
+def _ratio_start(model: CycleModel, deadline: float) -> tuple[int, ...] | None:
+    """The best-rate circuit of the heuristic (``host.gaits.heuristic``) that the model
+    allows (no-goods and caps), within RATIO_START_S(K) or a tenth of the time left."""
+    p = model.p
+    if p.k < 3:
+        return None
+    now = time.perf_counter()
+    budget = min(RATIO_START_S + p.k / 64, 0.1 * max(deadline - now, 0.0))
+    for cyc in best_ratio_circuits(p.T, p.task.a, p.task.b, p.dur, now + budget):
+        if narrowing.allows(model, narrowing.solution_of(model, cyc)):
+            return cyc
+    return None
 
 
 Progress = Callable[[str], None]

@@ -176,18 +176,23 @@ def _heuristic_incumbent(model: CycleModel, res, deadline: float,
     unproven answer in ``res`` (status 1, the gap to ``model.upper``), or None."""
     p = model.p
     hc, _, pool = best_circuit(p.T, p.task.a, p.task.b, deadline=deadline)
-    con, b = model.constraints(), model.bounds()
     for cyc in [hc, *pool]:
         v = solution_of(model, cyc)
-        Av = con.A @ v
-        if np.all(Av >= con.lb - 1e-6) and np.all(Av <= con.ub + 1e-6) and \
-                np.all(v >= b.lb - 1e-9) and np.all(v <= b.ub + 1e-9):
+        if allows(model, v):
             cost = cost_of(cyc)
             up = model.upper
             res.x, res.status, res.fun = v, 1, -cost
             res.mip_gap = None if up is None else abs(up - cost) / max(abs(up), 1e-9)
             return res, [cyc]
     return None
+
+
+def allows(model: CycleModel, v: np.ndarray) -> bool:
+    """The model's rows and bounds (no-goods, caps and fixings included) hold for v."""
+    con, b = model.constraints(), model.bounds()
+    Av = con.A @ v
+    return bool(np.all(Av >= con.lb - 1e-6) and np.all(Av <= con.ub + 1e-6)
+                and np.all(v >= b.lb - 1e-9) and np.all(v <= b.ub + 1e-9))
 
 
 def solution_of(model: CycleModel, cyc: tuple[int, ...]) -> np.ndarray:

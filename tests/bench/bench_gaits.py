@@ -15,7 +15,7 @@ import time
 
 import networkx as nx
 
-from host.gaits import optimize
+from host.gaits import milp, optimize
 from host.gaits.baseline import solve_mtz
 from host.gaits.circuits import circuits
 from host.gaits.objective import Objective, build_problem
@@ -165,20 +165,32 @@ def _risk_rows() -> list[tuple[str, str, str]]:
 
 
 def _per_second_rows() -> list[tuple[str, str, str]]:
-    """--per-second (Dinkelbach) at K = 16 and 32, next to the plain cost's solve of the
-    same instance in this run: what the rate costs over the cost."""
+    """--per-second (Dinkelbach) at K = 16 and 32, next to the same instance in this run
+    without the heuristic start and the merged proof (``milp.RATIO_MERGED`` off: the
+    best-cost circuit's rate first, the tie search apart) and the plain cost's solve."""
     rows = []
     for m, seed in ((4, 0), (5, 0)):
         r = random_rewards(m, 2, seed=seed, with_durations=True)
-        t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
-                                             per_second=True, time_limit=300))
+
+        def solve(r=r):
+            return optimize(r, "translate+x", top=1, method="milp", per_second=True,
+                            time_limit=300)
+
+        t, res = _timed(solve)
+        milp.RATIO_MERGED = False
+        try:
+            tb, base = _timed(solve)
+        finally:
+            milp.RATIO_MERGED = True
         tc, _ = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
                                             time_limit=300))
         state = "proven optimal" if res.optimal else f"gap {res.gap}"
+        same = "same gait" if base.best.states == res.best.states else "A DIFFERENT GAIT"
         rows.append((f"MILP K={r.K} seed {seed} random [-10,10] --per-second",
                      f"{t:.2f} s, {state}, {res.best.cost:.6g} per s, "
                      f"{res.stats.get('solves')} solves",
-                     f"the cost alone (no rate): {tc:.2f} s"))
+                     f"lam = 0 start, tie search apart: {tb:.2f} s (x{tb / t:.1f}, "
+                     f"{base.stats.get('solves')} solves, {same}); the cost alone: {tc:.2f} s"))
     return rows
 
 

@@ -1,7 +1,11 @@
 """The MILP's incumbent heuristic: every move is scored exactly, every answer is a
-valid circuit of the cost it claims, and it never beats the true optimum."""
+valid circuit of the cost it claims, and it never beats the true optimum; the
+--per-second start: valid circuits ranked by their true rate, at least as good as every
+circuit of two or three states."""
 
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from hypothesis import HealthCheck, given, settings
@@ -9,7 +13,13 @@ from hypothesis import strategies as st
 
 from host.gaits import TASKS
 from host.gaits.circuits import canonical, circuits
-from host.gaits.heuristic import _Search, best_circuit, circuit_cost
+from host.gaits.heuristic import (
+    _Search,
+    best_circuit,
+    best_ratio_circuits,
+    circuit_cost,
+    circuit_rate,
+)
 
 TASK_LIST = sorted(TASKS)
 
@@ -69,3 +79,23 @@ def test_same_input_same_answer_and_a_deadline_stops_it() -> None:
     quick, cost, _ = best_circuit(T, t.a, t.b, deadline=0.0)  # cycle-cover starts only
     assert len(set(quick)) == len(quick) >= 2 and cost <= first[1] + 1e-9
 
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(instances(kmax=7), st.booleans())
+def test_ratio_start_ranks_valid_circuits_by_rate(inst, equal_times) -> None:
+    T, a, b, rng = inst
+    k = T.shape[1]
+    D = np.full((k, k), 0.5) if equal_times else rng.uniform(0.2, 3.0, size=(k, k))
+    out = best_ratio_circuits(T, a, b, D, deadline=time.perf_counter() + 0.05)
+    assert out and len(set(out)) == len(out)
+    for c in out:
+        assert c == canonical(c) and len(c) >= 2 and len(set(c)) == len(c)
+        assert all(0 <= s < k for s in c)
+    rates = [circuit_rate(T, a, b, D, c) for c in out]
+    assert rates == sorted(rates, reverse=True)
+    every = [circuit_rate(T, a, b, D, c) for c in circuits(k).cycles if len(c) > 1]
+    short = [circuit_rate(T, a, b, D, c) for c in circuits(k).cycles if 1 < len(c) <= 3]
+    assert max(short) - 1e-9 <= rates[0] <= max(every) + 1e-9
+    c = np.asarray(out[0])
+    assert np.isclose(rates[0], circuit_cost(T, a, b, c) / D[c, np.roll(c, -1)].sum())

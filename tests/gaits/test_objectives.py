@@ -158,3 +158,33 @@ def test_per_second_milp_agrees_with_enumeration(seed: int, m: int, ties: bool) 
     assert res.optimal
     assert [g.states for g in res.ranked] == [g.states for g in e.ranked]
     assert np.allclose([g.cost for g in res.ranked], [g.cost for g in e.ranked])
+
+
+def test_per_second_ties_at_rate_zero_may_differ_in_length() -> None:
+    """Two circuits of rate 0 (cost 0, 3 and 4 states): the tie search at rate 0 must not
+    keep the first one's length (the integral costs' tie path), or the shorter one is
+    lost. Found by the hypothesis test above."""
+    r = random_rewards(2, 2, seed=170951, with_durations=True, low=-3, high=3)
+    e = optimize(r, "translate+x", per_second=True, method="enumerate", top=3)
+    assert [g.cost for g in e.ranked][1:3] == [0.0, 0.0]
+    res = optimize(r, "translate+x", per_second=True, method="milp", top=2)
+    assert res.optimal
+    assert [g.states for g in res.ranked] == [g.states for g in e.ranked[:2]]
+    assert res.ranked[1].states == ["01", "11", "10"]
+
+
+@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.sampled_from([2, 3]))
+def test_per_second_with_max_std_agrees_with_enumeration(seed: int, m: int) -> None:
+    """The heuristic start must respect --max-std (a start above the cap would be an
+    answer the cap forbids): the enumeration's top 2 with the cap at the median gait's
+    std, so that about half the gaits are out."""
+    r = random_rewards(m, 2, seed=seed, with_durations=True, with_std=True)
+    var = sum(np.asarray(r.std[a]) ** 2 for a in ("Tx", "Ty", "Ttheta"))
+    stds = sorted(math.sqrt(sum(var[i, j] for i, j in arcs_of(c)))
+                  for c in circuits(r.K).cycles if len(c) > 1)
+    cap = stds[len(stds) // 2]
+    e = optimize(r, "translate+x", per_second=True, max_std=cap, method="enumerate", top=2)
+    res = optimize(r, "translate+x", per_second=True, max_std=cap, method="milp", top=2)
+    assert res.optimal
+    assert [g.states for g in res.ranked] == [g.states for g in e.ranked]
