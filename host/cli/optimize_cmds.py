@@ -75,7 +75,7 @@ def run(args: argparse.Namespace) -> int:
         sys.stdout.write(json.dumps(out, indent=1) + "\n")
         return 0
     for r in results.values():
-        _print_result(r, rewards.units)
+        _print_result(r, rewards.units, args.per_second)
     return 0
 
 
@@ -113,7 +113,7 @@ class SolveStatus:
         return update
 
 
-def _print_result(res: OptimizeResult, units: dict[str, str]) -> None:
+def _print_result(res: OptimizeResult, units: dict[str, str], per_second: bool = False) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -130,7 +130,7 @@ def _print_result(res: OptimizeResult, units: dict[str, str]) -> None:
     con.print(table)
     for line in res.reasoning:
         con.print(f"  {line}", highlight=False)
-    u = f"({units.get('x', 'mm')}, {units.get('theta', 'deg')})"
+    u = f"({units.get('x', 'mm')}, {units.get('theta', 'deg')}{' per s' if per_second else ''})"
     if res.moves:
         con.print(f"[bold]best for {res.task}:[/] {','.join(res.best.states)}  "
                   f"cost {res.best.cost:.4g} {u}; method {res.method}, "

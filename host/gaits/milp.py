@@ -203,6 +203,7 @@ class CycleModel:
         self.ceiling: float | None = None
         # per second, the tie search: the rate a tie must reach
         self.tie_rate: float | None = None
+        self.dual_bound: float | None = None  # the last solve_mip's bound on its objective
 
     # ----------------------------------------------------------------- model
     def _base_constraints(self):
@@ -432,6 +433,8 @@ class CycleModel:
                 warnings.simplefilter("ignore", RuntimeWarning)  # objective_bound: verbatim
                 res = milp(c, integrality=self._integrality(), bounds=self.bounds(),
                            constraints=self.constraints(), options=opts)
+            bound = getattr(res, "mip_dual_bound", None)  # nothing in this solve is better
+            self.dual_bound = -bound if bound is not None and math.isfinite(bound) else None
             if res.x is not None and cutoff is not None and -res.fun < cutoff:
                 # HiGHS prunes every node below the cutoff but may still report a worse
                 # circuit its heuristics found: nothing reaches the cutoff (proven when
@@ -985,9 +988,9 @@ def _dinkelbach(model: CycleModel, deadline: float):
     merged = RATIO_MERGED
     best = _ratio_start(model, deadline) if merged else None
     if best is None:  # the first circuit only starts lam: its tie-break does not matter
-        best, proven, gap, status = _solve_linear(model, 0.0, deadline, order=False)
-        if best is None or not proven:
-            return best, proven, gap, status
+        best, proven, _, status = _solve_linear(model, 0.0, deadline, order=False)
+        if best is None or not proven:  # its gap is the cost's, not the rate's
+            return best, proven, None, status
     lam = _rate(model, best)
     for _ in range(60):
         model.progress(f"per second: {lam:.4g} per s reached, is there more?")
@@ -1008,17 +1011,30 @@ def _dinkelbach(model: CycleModel, deadline: float):
             num = float(model.p.task.cost(J))
             value = num - lam * D
         if value is not None and value > 1e-9 * max(1.0, abs(num)):
+            bound = _rate_bound(model, lam)
             best, lam = cyc, num / D  # a better rate
             if not proven:
-                return best, False, gap, "ok"
+                return best, False, None if bound is None else _rel_gap(bound, lam), "ok"
             continue
         if cyc is None and status == "limit" or cyc is not None and not proven:
-            return best, False, None, "ok"  # the time ran out: lam is not proven
+            bound = _rate_bound(model, lam)  # the time ran out
+            return best, False, None if bound is None else _rel_gap(bound, lam), "ok"
         # nothing else reaches the tie slack (no tie: no tie search), or a tie
         model.unique = merged and (value is None or value < -TIE_SLACK)
         model.probe_ties = []
         return best, True, 0.0, "ok"
     return best, False, None, "ok"
+
+
+def _rate_bound(model: CycleModel, lam: float) -> float | None:
+    """A bound on every circuit's rate when the last solve of N - lam·D stopped at its
+    time limit with bound U (over the circuits it searched; the one of rate lam has
+    value 0): rate = lam + (N - lam·D)/D <= lam + max(U, 0)/D_min, with D_min = 2 x the
+    shortest transition time (a circuit has at least two)."""
+    if model.dual_bound is None:
+        return None
+    d_min = 2.0 * float(model.p.dur[~np.eye(model.k, dtype=bool)].min())
+    return lam + max(model.dual_bound, 0.0) / d_min
 
 
 def _rate(model: CycleModel, cyc: tuple[int, ...]) -> float:

@@ -65,6 +65,19 @@ def test_time_limit_reports_the_gap(tmp_path: Path, capsys) -> None:
     assert code == 0 and d["optimal"] is False and d["method"] == "milp"
 
 
+def test_per_second_time_limit_in_text_and_json(tmp_path: Path, capsys) -> None:
+    """--per-second at K = 16 stopped after 0.6 s: exit 0, unproven with a gap in the
+    JSON; the text says the cost is per second and that the time limit was reached."""
+    f = tmp_path / "r.json"
+    save(random_rewards(4, 2, seed=1, with_durations=True), f)
+    args = ("optimize", str(f), "--per-second", "--top", "1", "--time-limit", "0.6")
+    code, out, _ = run(capsys, *args, "--json")
+    d = json.loads(out)
+    assert code == 0 and d["optimal"] is False and 0 < d["gap"] < 1
+    code, out, _ = run(capsys, *args)
+    assert code == 0 and "(mm, deg per s)" in out and "time limit reached, gap" in out
+
+
 def test_enumerate_refuses_large_k(tmp_path: Path, capsys) -> None:
     f = tmp_path / "r.json"
     save(random_rewards(4, 2, seed=0), f)

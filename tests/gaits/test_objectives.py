@@ -188,3 +188,17 @@ def test_per_second_with_max_std_agrees_with_enumeration(seed: int, m: int) -> N
     res = optimize(r, "translate+x", per_second=True, max_std=cap, method="milp", top=2)
     assert res.optimal
     assert [g.states for g in res.ranked] == [g.states for g in e.ranked]
+
+
+def test_per_second_time_limit_reports_a_rate_gap() -> None:
+    """K = 16, --per-second, stopped after 0.6 s (the solve takes 2-3 s): the heuristic
+    start is the unproven answer, with a finite gap from the stopped solve's bound
+    (rate <= lam + max(U, 0) / D_min), which must hold for the proven best rate."""
+    r = random_rewards(4, 2, seed=1, with_durations=True)
+    res = optimize(r, "translate+x", per_second=True, top=1, method="milp", time_limit=0.6)
+    assert not res.optimal
+    assert len(res.best.states) >= 2
+    assert res.gap is not None and 0 < res.gap < 1
+    full = optimize(r, "translate+x", per_second=True, top=1, method="milp")
+    assert full.optimal and full.best.cost >= res.best.cost - 1e-9
+    assert res.best.cost / (1 - res.gap) >= full.best.cost - 1e-9
