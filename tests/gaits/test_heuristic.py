@@ -99,3 +99,18 @@ def test_ratio_start_ranks_valid_circuits_by_rate(inst, equal_times) -> None:
     assert max(short) - 1e-9 <= rates[0] <= max(every) + 1e-9
     c = np.asarray(out[0])
     assert np.isclose(rates[0], circuit_cost(T, a, b, c) / D[c, np.roll(c, -1)].sum())
+
+
+def test_ratio_start_past_its_deadline_stops_at_the_short_circuits() -> None:
+    """K = 128 with the deadline already past: no search makes a move and no cycle cover
+    is built, so the answer is the best circuits of two states (three-state circuits
+    are scored only up to K = 64), the best by rate first."""
+    rng = np.random.default_rng(5)
+    k = 128
+    T = rng.integers(-10, 11, size=(3, k, k)).astype(float) * (1 - np.eye(k))
+    D = rng.uniform(0.1, 0.6, size=(k, k))
+    t = TASKS["translate+x"]
+    out = best_ratio_circuits(T, t.a, t.b, D, deadline=0.0)
+    assert 1 <= len(out) <= 8 and all(len(c) == 2 for c in out)
+    pairs = [circuit_rate(T, t.a, t.b, D, (i, j)) for i in range(k) for j in range(i + 1, k)]
+    assert np.isclose(circuit_rate(T, t.a, t.b, D, out[0]), max(pairs))
