@@ -351,12 +351,13 @@ def best_ratio_circuits(T: np.ndarray, a, b, D: np.ndarray,  # noqa: N803
                         ) -> list[tuple[int, ...]]:
     """Good circuits for the rate cost(J) / D (--per-second), best rate first.
 
-    Starts: the best circuits of two and three states by rate (all scored) and the plain
-    cost's local optima from cycle covers. Then Dinkelbach on the local search above:
-    each start improved on cost(J) - lam·D (the cycle time as a fourth axis, weight
-    -lam) with lam the best rate so far, and kicked while the time lasts, lam updated
-    after every search. Every circuit met on the way is returned (canonical), so that a
-    caller with more constraints can take the first it allows. Up to ``deadline``
+    Dinkelbach on the local search above: every circuit is improved on cost(J) - lam·D
+    (the cycle time as a fourth axis, weight -lam), lam the best rate so far and updated
+    after every search. Starts: the best circuits of two and three states by rate (all
+    scored), then cycle covers of cost(J) - lam·D (patched, as for the plain cost),
+    built again while lam grows; then kicks from the best until the time is up. Every
+    circuit met on the way is returned (canonical), so that a caller with more
+    constraints can take the first it allows. Up to ``deadline``
     (``time.perf_counter``): past it, every search stops at its next move. Measured
     (random [-10, 10] with durations): K = 256 took 41.6 s against a 4.3 s budget before
     the searches and the cycle covers checked it; now 4.3 s, and 105 MB at most."""
