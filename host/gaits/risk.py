@@ -15,6 +15,12 @@ such a circuit cannot use). An interval whose solve runs out of time stays open 
 answer is then unproven). Random [-10, 10] with std, --risk 1, K = 32 seeds 0/1:
 116/126 s -> 82/34 s with the levels, 64/14 s with the heuristic start as well; K = 16
 seeds 0-2: 5.1/3.0/2.6 -> 3.2/2.1/1.8 s (levels alone).
+
+With --per-second as well, Dinkelbach runs over this search (``_best_rate``): each step
+maximises cost - K·sqrt(V) - rate·D, starting at the best rate among the rate heuristic's
+circuits. (Before, the rates were compared with the intervals' bounds in cost units:
+wrong, unproven answers.) Random with std and durations, K = 16 seed 0: 16.7 s, 10
+interval solves.
 """
 
 from __future__ import annotations
@@ -26,6 +32,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from host.gaits.circuits import arcs_of
 from host.gaits.objective import Problem
 
 if TYPE_CHECKING:
@@ -46,7 +53,8 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
     optimal, gap, solves = True, 0.0, 0
     for _ in range(n):
         progress(f"mean - {problem.objective.risk:g}·std: gait {len(found) + 1} of {n}")
-        cyc, ok, g, used = _best(problem, found, deadline)
+        best = _best_rate if problem.objective.per_second else _best
+        cyc, ok, g, used = best(problem, found, deadline)
         solves += used
         if cyc is None:
             break
@@ -59,17 +67,71 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
     return MilpOutcome(found, optimal, gap if not optimal else 0.0, not found, stats)
 
 
-def _best(problem: Problem, exclude: list, deadline: float):
-    """(cycle, proven, gap, solves) of max cost - K·sqrt(V) over circuits not excluded."""
-    from host.gaits.milp import true_value
+def _best_rate(problem: Problem, exclude: list, deadline: float):
+    """--per-second with --risk: (cycle, proven, gap, solves) of max (cost - K·sqrt(V)) / D
+    by Dinkelbach over ``_best``: lam starts at the best rate of the heuristic's circuits
+    (``host.gaits.heuristic.best_ratio_circuits``, each scored with the risk), then
+    x <- argmax cost - K·sqrt(V) - lam·D and lam <- its rate, until that max is 0 (within
+    the tolerance): the last circuit's rate is then the best."""
+    lam, best = _rate_start(problem, exclude, deadline)
+    solves = 0
+    for _ in range(60):
+        cyc, ok, _, used = _best(problem, exclude, deadline, lam)
+        solves += used
+        if cyc is None:
+            return best, ok and best is not None, None, solves
+        n_val = _value(problem, cyc)
+        D = problem.sums(arcs_of(cyc))[2]
+        if best is not None and n_val - lam * D <= TOL * max(1.0, abs(n_val)):
+            return best, ok, None if not ok else 0.0, solves  # nothing beats rate lam
+        best, lam = cyc, n_val / D
+        if not ok:
+            return best, False, None, solves
+    return best, False, None, solves
 
+
+def _rate_start(problem: Problem, exclude: list, deadline: float):
+    """(rate, circuit) of the best allowed heuristic circuit for the rate with the risk,
+    or (0, None): with lam = 0 the first solve is the risk's plain solve."""
+    from host.gaits.circuits import canonical
+    from host.gaits.heuristic import best_ratio_circuits
+
+    if problem.k < 3:
+        return 0.0, None
+    t = problem.task
+    vmax = _vmax(problem)
+    banned = {canonical(c) for c in exclude}
+    cands = best_ratio_circuits(problem.T, t.a, t.b, problem.dur,
+                                min(deadline, time.perf_counter() + 0.25 + problem.k / 64))
+    ok = [c for c in cands if c not in banned and _variance(problem, c) <= vmax + 1e-9]
+    if not ok:
+        return 0.0, None
+    cyc = max(ok, key=lambda c: _value(problem, c) / problem.sums(arcs_of(c))[2])
+    return _value(problem, cyc) / problem.sums(arcs_of(cyc))[2], cyc
+
+
+def _value(problem: Problem, cyc: tuple[int, ...], lam: float = 0.0) -> float:
+    """cost - K·sqrt(V) - lam·D of one circuit (no division by D)."""
+    J, V, D = problem.sums(arcs_of(cyc))
+    v = float(problem.task.cost(J)) - problem.objective.risk * math.sqrt(max(V, 0.0))
+    return v - lam * D if lam else v
+
+
+def _vmax(problem: Problem) -> float:
     k = problem.k
     vmax = float(np.sort(problem.var[~np.eye(k, dtype=bool)])[::-1][:k].sum())
     if problem.objective.max_std is not None:
         vmax = min(vmax, problem.objective.max_std ** 2)
+    return vmax
+
+
+def _best(problem: Problem, exclude: list, deadline: float, lam: float = 0.0):
+    """(cycle, proven, gap, solves) of max cost - K·sqrt(V) - lam·D over circuits not
+    excluded (lam: --per-second's Dinkelbach, ``_best_rate``)."""
+    vmax = _vmax(problem)
     best, best_val, solves = None, -math.inf, 0
     if PRUNE:
-        best, best_val = _heuristic_start(problem, exclude, vmax, deadline)
+        best, best_val = _heuristic_start(problem, exclude, vmax, deadline, lam)
     heap = [(-math.inf, 0.0, vmax)]  # (-upper bound, lo, hi)
     while heap and solves < MAX_SOLVES:
         neg_ub, lo, hi = heapq.heappop(heap)
@@ -78,14 +140,14 @@ def _best(problem: Problem, exclude: list, deadline: float):
         if time.perf_counter() > deadline:
             heapq.heappush(heap, (neg_ub, lo, hi))
             break
-        cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline, best_val)
+        cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline, best_val, lam)
         solves += 1
         if cyc is None and ub > -math.inf:  # the time ran out inside: still open
             heapq.heappush(heap, (neg_ub, lo, hi))
             break
         if cyc is None:
             continue
-        val = true_value(problem, cyc)
+        val = _value(problem, cyc, lam)
         if val > best_val:
             best, best_val = cyc, val
         if ub > best_val + TOL * max(1.0, abs(best_val)):
@@ -104,13 +166,13 @@ def _best(problem: Problem, exclude: list, deadline: float):
     return best, False, abs(open_ub - best_val) / max(abs(open_ub), 1e-9), solves
 
 
-def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: float):
+def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: float,
+                     lam: float = 0.0):
     """A heuristic circuit (the plain cost's) as the first best, when it is allowed (not
     excluded, variance within the cap), so that even the first interval is solved only
     above its value. (None, -inf) otherwise."""
     from host.gaits.circuits import canonical
     from host.gaits.heuristic import best_circuit
-    from host.gaits.milp import true_value
 
     if problem.k < 3:
         return None, -math.inf
@@ -120,18 +182,16 @@ def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: flo
     banned = {canonical(c) for c in exclude}
     for cyc in [hc, *pool]:
         if canonical(cyc) not in banned and _variance(problem, cyc) <= vmax + 1e-9:
-            return cyc, true_value(problem, cyc)
+            return cyc, _value(problem, cyc, lam)
     return None, -math.inf
 
 
 def _variance(problem: Problem, cyc: tuple[int, ...]) -> float:
-    from host.gaits.circuits import arcs_of
-
     return float(sum(problem.var[i, j] for i, j in arcs_of(cyc)))
 
 
 def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadline: float,
-                    best_val: float = -math.inf):
+                    best_val: float = -math.inf, lam: float = 0.0):
     """Max cost - K·chord(V) with lo <= V <= hi: (cycle, its bound), (None, -inf) when no
     circuit there can matter, or (None, inf) when the time ran out before that was known.
     With a best circuit so far (``best_val``) only a circuit whose chord value beats it
@@ -148,7 +208,7 @@ def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadl
     r = problem.objective.risk
     slope = (math.sqrt(hi) - math.sqrt(lo)) / (hi - lo) if hi > lo else 0.0
     intercept = math.sqrt(lo) - slope * lo
-    c = m.objective(m.arc_value() - r * slope * va)
+    c = m.objective(m.arc_value(lam) - r * slope * va)
     m.separate_lp(c, deadline)
     if PRUNE and math.isfinite(best_val):
         floor = best_val + TOL * max(1.0, abs(best_val)) + r * intercept

@@ -202,3 +202,20 @@ def test_per_second_time_limit_reports_a_rate_gap() -> None:
     full = optimize(r, "translate+x", per_second=True, top=1, method="milp")
     assert full.optimal and full.best.cost >= res.best.cost - 1e-9
     assert res.best.cost / (1 - res.gap) >= full.best.cost - 1e-9
+
+
+@pytest.mark.parametrize("m, seed, kw", [
+    (2, 0, {"risk": 1.0}),
+    (3, 1, {"risk": 1.0}),
+    (3, 2, {"risk": 2.0, "max_std": 6.0}),
+])
+def test_per_second_with_risk_agrees_with_enumeration(m: int, seed: int, kw: dict) -> None:
+    """--per-second --risk on the MILP: Dinkelbach over the risk's interval search
+    (max cost - K·sqrt(V) - rate·D). It used to compare rates with the intervals' bounds
+    in cost units, and gave wrong, unproven answers (K = 8 seeds 0-2)."""
+    r = random_rewards(m, 2, seed=seed, with_durations=True, with_std=True)
+    e = optimize(r, "translate+x", per_second=True, method="enumerate", top=3, **kw)
+    res = optimize(r, "translate+x", per_second=True, method="milp", top=3, **kw)
+    assert res.optimal
+    assert [g.states for g in res.ranked] == [g.states for g in e.ranked]
+    assert np.allclose([g.cost for g in res.ranked], [g.cost for g in e.ranked])
