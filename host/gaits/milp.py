@@ -1042,15 +1042,21 @@ def _rate(model: CycleModel, cyc: tuple[int, ...]) -> float:
     return float(model.p.task.cost(J)) / D
 
 
+def ratio_start_deadline(k: int, deadline: float) -> float:
+    """When the rate heuristic's start must end: RATIO_START_S + K/64 s from now, or a
+    tenth of the time left to ``deadline``."""
+    now = time.perf_counter()
+    return now + min(RATIO_START_S + k / 64, 0.1 * max(deadline - now, 0.0))
+
+
 def _ratio_start(model: CycleModel, deadline: float) -> tuple[int, ...] | None:
     """The best-rate circuit of the heuristic (``host.gaits.heuristic``) that the model
-    allows (no-goods and caps), within RATIO_START_S(K) or a tenth of the time left."""
+    allows (no-goods and caps), by ``ratio_start_deadline``."""
     p = model.p
     if p.k < 3:
         return None
-    now = time.perf_counter()
-    budget = min(RATIO_START_S + p.k / 64, 0.1 * max(deadline - now, 0.0))
-    for cyc in best_ratio_circuits(p.T, p.task.a, p.task.b, p.dur, now + budget):
+    for cyc in best_ratio_circuits(p.T, p.task.a, p.task.b, p.dur,
+                                   ratio_start_deadline(p.k, deadline)):
         if narrowing.allows(model, narrowing.solution_of(model, cyc)):
             return cyc
     return None

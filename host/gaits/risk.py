@@ -95,6 +95,7 @@ def _rate_start(problem: Problem, exclude: list, deadline: float):
     or (0, None): with lam = 0 the first solve is the risk's plain solve."""
     from host.gaits.circuits import canonical
     from host.gaits.heuristic import best_ratio_circuits
+    from host.gaits.milp import ratio_start_deadline
 
     if problem.k < 3:
         return 0.0, None
@@ -102,7 +103,7 @@ def _rate_start(problem: Problem, exclude: list, deadline: float):
     vmax = _vmax(problem)
     banned = {canonical(c) for c in exclude}
     cands = best_ratio_circuits(problem.T, t.a, t.b, problem.dur,
-                                min(deadline, time.perf_counter() + 0.25 + problem.k / 64))
+                                ratio_start_deadline(problem.k, deadline))
     ok = [c for c in cands if c not in banned and _variance(problem, c) <= vmax + 1e-9]
     if not ok:
         return 0.0, None
