@@ -991,7 +991,7 @@ def _dinkelbach(model: CycleModel, deadline: float):
         best, proven, _, status = _solve_linear(model, 0.0, deadline, order=False)
         if best is None or not proven:  # its gap is the cost's, not the rate's
             return best, proven, None, status
-    lam = _rate(model, best)
+    lam = true_value(model.p, best)  # the rate, cost / D
     for _ in range(60):
         model.progress(f"per second: {lam:.4g} per s reached, is there more?")
         n0 = len(model.extra)
@@ -1035,11 +1035,6 @@ def _rate_bound(model: CycleModel, lam: float) -> float | None:
         return None
     d_min = 2.0 * float(model.p.dur[~np.eye(model.k, dtype=bool)].min())
     return lam + max(model.dual_bound, 0.0) / d_min
-
-
-def _rate(model: CycleModel, cyc: tuple[int, ...]) -> float:
-    J, _, D = model.p.sums(arcs_of(cyc))
-    return float(model.p.task.cost(J)) / D
 
 
 def ratio_start_deadline(k: int, deadline: float) -> float:

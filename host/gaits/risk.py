@@ -95,7 +95,7 @@ def _rate_start(problem: Problem, exclude: list, deadline: float):
     or (0, None): with lam = 0 the first solve is the risk's plain solve."""
     from host.gaits.circuits import canonical
     from host.gaits.heuristic import best_ratio_circuits
-    from host.gaits.milp import ratio_start_deadline
+    from host.gaits.milp import ratio_start_deadline, true_value
 
     if problem.k < 3:
         return 0.0, None
@@ -107,8 +107,9 @@ def _rate_start(problem: Problem, exclude: list, deadline: float):
     ok = [c for c in cands if c not in banned and _variance(problem, c) <= vmax + 1e-9]
     if not ok:
         return 0.0, None
-    cyc = max(ok, key=lambda c: _value(problem, c) / problem.sums(arcs_of(c))[2])
-    return _value(problem, cyc) / problem.sums(arcs_of(cyc))[2], cyc
+    rates = [true_value(problem, c) for c in ok]  # (cost - K·sqrt(V)) / D
+    best = int(np.argmax(rates))
+    return rates[best], ok[best]
 
 
 def _value(problem: Problem, cyc: tuple[int, ...], lam: float = 0.0) -> float:
@@ -188,7 +189,7 @@ def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: flo
 
 
 def _variance(problem: Problem, cyc: tuple[int, ...]) -> float:
-    return float(sum(problem.var[i, j] for i, j in arcs_of(cyc)))
+    return problem.sums(arcs_of(cyc))[1]
 
 
 def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadline: float,
