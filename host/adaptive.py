@@ -70,7 +70,18 @@ The issue's goal (>= 95% correct with <= 400 trials, calibrated) is therefore no
 the nearest calibrated point is --epsilon 0.25 at 430. It is below what a learner that
 is right >= 95% on every robot can do on this one: ``host.adaptive_bound`` (Garivier and
 Kaufmann's bound, x and y of the three decisive arcs only) gives E[trials] >= 859 here.
-A Bayesian stop goes below that bound on a robot only by being wrong more often on
+It is also below what a learner right >= 95% on Table I and on a single robot next to it
+can do: ``walk_bound`` counts the walk (moves to reach a transition are trials) and the
+theta kink, and finds lambda, Table I with the decisive means moved by 0.24 at most so
+that S_I2 beats S_I1 by 1, for which E[trials] >= 524 on Table I. Run on lambda (200
+seeds), the learner is right 83.5% of the time (default; its claims of 0.95 78.8%),
+70.5% with --epsilon 0.25: its figures on Table I lean on a bias towards S_I1. The
+estimated |J_L| near 0 is too large (noise only adds to |J|), more so for gaits of more
+transitions: the estimate of cost(S_I1) - cost(S_I2) is off by +1.3, +0.7, +0.4 at 6, 25,
+100 trials per arc on lambda (true gap -1) and by +0.5, +0.15, +0.06 on Table I (true +1),
+so on Table I it points at the right answer and on lambda at the wrong one. The claims
+are calibrated on Table I and across robots like it, not on every robot.
+A Bayesian stop goes below those bounds on a robot only by being wrong more often on
 others (the bench checks calibration across 200 robots like Table I: 97.4% of the 192
 runs that claimed 0.95 were right, mean 361 trials, median 98). Tried, within the noise of 400
 seeds (±0.9-1.2% correct, ±30 trials): allocating by tracking the circulation that

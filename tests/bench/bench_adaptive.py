@@ -1,8 +1,11 @@
 """Adaptive learning figures (issue #7): the paper's I-shape (Table I + Gaussian noise
 sigma = 3 per axis, 400 seeds), the paper's fixed 20 rounds against ``--adaptive``
-with the default stop and with two indifference zones (``--epsilon``), and the lower
-bound on the trials of any learner that is right >= 95% on every robot
-(``host.adaptive_bound``).
+with the default stop and with two indifference zones (``--epsilon``), and two lower
+bounds on the trials of a learner that is right >= 95% (``host.adaptive_bound``): on
+every robot, ignoring the walk; and on Table I and on one robot next to it, lambda
+(Table I with the decisive means moved by a quarter of a unit at most, so that S_I2
+beats S_I1 by 1), counting the walk and the kinks. Each setting also runs on lambda:
+the change of measure says how often a learner that fast on Table I must be wrong there.
 """
 
 from __future__ import annotations
@@ -13,13 +16,14 @@ from concurrent.futures import ProcessPoolExecutor
 import numpy as np
 
 from host.adaptive import AdaptivePolicy
-from host.adaptive_bound import lower_bound
+from host.adaptive_bound import kl_floor, lower_bound, walk_bound
 from host.gaits import optimize
 from host.gaits.circuits import circuits
 from host.rewards import Rewards
 from host.synthetic import SyntheticRobot, paper_rewards
 
 SEEDS = 400
+ALT_SEEDS = 200  # runs on the alternative robot lambda
 MAX_TRIALS = 3000
 EPSILONS = (None, 0.25, 0.5)  # the default stop, and two indifference zones
 SIGMA = 3.0
@@ -42,9 +46,16 @@ def _fixed_rounds(rounds: int, seeds: int) -> float:
     return float(np.mean(best == target))
 
 
-def _adaptive_one(job: tuple[int, float | None]) -> tuple[bool, int, float]:
-    seed, epsilon = job
-    r = paper_rewards("i-shape")
+def _alternative() -> tuple[Rewards, float, float]:
+    """lambda, the rate (nats per trial) of the walk bound, and the bound."""
+    b = walk_bound(paper_rewards("i-shape"), "translate+x", SIGMA, delta=0.05)
+    return b.alternative, b.rate, b.trials
+
+
+def _adaptive_one(job: tuple[int, float | None, bool]) -> tuple[bool, int, float]:
+    """One run; on lambda (alt) right means naming S_I2 = 00,10,11,01."""
+    seed, epsilon, alt = job
+    r = _alternative()[0] if alt else paper_rewards("i-shape")
     robot = SyntheticRobot(r, SIGMA, seed=seed, start=0)
     pol = AdaptivePolicy(r.states, ("translate+x",), confidence=0.95, epsilon=epsilon,
                          seed=seed, max_trials=MAX_TRIALS)
@@ -52,10 +63,12 @@ def _adaptive_one(job: tuple[int, float | None]) -> tuple[bool, int, float]:
         i, j = pol.next_transition(robot.state)
         _, _, d = robot.move(j)
         pol.observe(i, j, *d)
-    return (tuple(pol.best()["translate+x"]) == S_I1, pol.trials,
+    truth = S_I2 if alt else S_I1
+    return (tuple(pol.best()["translate+x"]) == truth, pol.trials,
             pol.confidence()["translate+x"])
 
 
+S_I2 = ("00", "10", "11", "01")
 ROBOTS = 200  # calibration across robots: Table I + N(0, ROBOT_SPREAD^2) per entry
 ROBOT_SPREAD = 2.0
 
@@ -98,8 +111,10 @@ def _robot_rows(ex: ProcessPoolExecutor) -> list[tuple[str, str, str]]:
              "goal: >= 95% right when it claims 95%")]
 
 
-def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None) -> list[tuple[str, str, str]]:
-    out = list(ex.map(_adaptive_one, [(s, epsilon) for s in range(SEEDS)], chunksize=10))
+def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
+                   rate: float) -> list[tuple[str, str, str]]:
+    out = list(ex.map(_adaptive_one, [(s, epsilon, False) for s in range(SEEDS)],
+                      chunksize=10))
     right = np.array([o[0] for o in out])
     trials = np.array([o[1] for o in out])
     conf = np.array([o[2] for o in out])
@@ -114,7 +129,25 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None) -> list[tuple
          "goal >= 95% with <= 400 trials; plain top-two TS: 470-570"),
         (f"  calibration: runs that claimed >= 95%{' (within epsilon)' if epsilon else ''}",
          f"{claimed.sum()} of {len(claimed)} runs, {calib:.1%} right", "goal: >= 95% right"),
-    ]
+    ] + _alt_rows(ex, epsilon, rate, right.mean(), trials.mean())
+
+
+def _alt_rows(ex: ProcessPoolExecutor, epsilon: float | None, rate: float, p: float,
+              mean_trials: float) -> list[tuple[str, str, str]]:
+    """The same setting on lambda, and the least error the change of measure allows
+    there to a learner right p of the time on Table I with that many trials."""
+    out = list(ex.map(_adaptive_one, [(s, epsilon, True) for s in range(ALT_SEEDS)],
+                      chunksize=5))
+    right = np.array([o[0] for o in out])
+    trials = np.array([o[1] for o in out])
+    claimed = np.array([o[2] for o in out]) >= 0.95
+    calib = right[claimed].mean() if claimed.any() else float("nan")
+    floor = kl_floor(p, (mean_trials + 1) * rate)
+    return [(f"  on lambda (S_I2 best by 1), {ALT_SEEDS} seeds",
+             f"{right.mean():.1%} right, mean {trials.mean():.0f} trials; "
+             f"{claimed.sum()} claimed >= 95%, {calib:.1%} of them right",
+             f"with {p:.1%} right in {mean_trials:.0f} trials on Table I, any learner "
+             f"names S_I1 here >= {floor:.1%} of the time")]
 
 
 def run() -> list[tuple[str, str, str]]:
@@ -126,16 +159,26 @@ def run() -> list[tuple[str, str, str]]:
         ("fixed rounds needed for 95% correct",
          f"{need} rounds = {need * 12 if need else '?'} trials", "reference: about 2,100"),
     ]
-    b = lower_bound(paper_rewards("i-shape"), "translate+x", SIGMA, delta=0.05)
+    b_ref = paper_rewards("i-shape")
+    b = lower_bound(b_ref, "translate+x", SIGMA, delta=0.05)
     rows.append(("lower bound: any learner right >= 95% on every robot (Garivier-Kaufmann)",
                  f"E[trials] >= {b.trials:.0f} here (T* = {b.t_star:.0f} x kl(0.05, 0.95); "
                  f"gap {b.gap:g} over {len(b.weights)} decisive transitions, x and y only)",
                  "the goal asks <= 400: below this bound; a Bayesian stop can go below it on "
                  "one robot only by being wrong more often on others"))
+    alt, rate, walk = _alternative()
+    moved = max(float(np.abs(np.asarray(alt.T[a]) - np.asarray(b_ref.T[a])).max())
+                for a in alt.T)
+    rows.append(("lower bound counting the walk and the kinks: a learner right >= 95% on "
+                 "Table I and on lambda",
+                 f"E[trials] >= {walk:.0f} on Table I (lambda: decisive means moved by <= "
+                 f"{moved:.2f}, S_I2 best by 1; {rate * 1000:.2f} mnats per trial at best)",
+                 "the goal asks <= 400 at >= 95%: reachable only by a learner that is "
+                 "wrong more often on lambda"))
     workers = min(2, os.cpu_count() or 1)
     with ProcessPoolExecutor(workers) as ex:
         for eps in EPSILONS:
-            rows += _adaptive_rows(ex, eps)
+            rows += _adaptive_rows(ex, eps, rate)
             if eps is None:
                 rows += _robot_rows(ex)
     return rows
