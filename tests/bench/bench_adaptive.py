@@ -162,7 +162,7 @@ def run() -> list[tuple[str, str, str]]:
     b_ref = paper_rewards("i-shape")
     b = lower_bound(b_ref, "translate+x", SIGMA, delta=0.05)
     rows.append(("lower bound: any learner right >= 95% on every robot (Garivier-Kaufmann)",
-                 f"E[trials] >= {b.trials:.0f} here (T* = {b.t_star:.0f} x kl(0.05, 0.95); "
+                 f"mean trials >= {b.trials:.0f} here (T* = {b.t_star:.0f} x kl(0.05, 0.95); "
                  f"gap {b.gap:g} over {len(b.weights)} decisive transitions, x and y only)",
                  "the goal asks <= 400: below this bound; a Bayesian stop can go below it on "
                  "one robot only by being wrong more often on others"))
@@ -171,7 +171,7 @@ def run() -> list[tuple[str, str, str]]:
                 for a in alt.T)
     rows.append(("lower bound counting the walk and the kinks: a learner right >= 95% on "
                  "Table I and on lambda",
-                 f"E[trials] >= {walk:.0f} on Table I (lambda: decisive means moved by <= "
+                 f"mean trials >= {walk:.0f} on Table I (lambda: decisive means moved by <= "
                  f"{moved:.2f}, S_I2 best by 1; {rate * 1000:.2f} mnats per trial at best)",
                  "the goal asks <= 400 at >= 95%: reachable only by a learner that is "
                  "wrong more often on lambda"))
