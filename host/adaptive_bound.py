@@ -30,6 +30,13 @@ nonzero J_L of either gait across 0; it moves each J_L by at most Delta / min |g
 Ignored, so the true need is higher still: the robot's state (a trial starts where the
 last one ended: moves to reach a transition are trials too), the unknown sigma, the
 noise on the kink axes and on the transitions both gaits share.
+
+``walk_bound`` counts the first and the last of those, for a weaker demand: right on
+this robot and on one alternative next to it (the runner-up ahead by a margin), which
+it returns as a Rewards object, so that a learner can be run on it too. Paper I-shape,
+sigma = 3: ``lower_bound`` 859 trials; ``walk_bound`` 524, for an alternative whose
+decisive means are moved by 0.24 at most (``make bench``, module adaptive), and 2077
+with a margin near 0 (lower_bound's demand, alternatives all the way to a tie).
 """
 
 from __future__ import annotations
