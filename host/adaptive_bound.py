@@ -170,7 +170,7 @@ class WalkBound:
     gap: float  # cost(G1) - cost(G2) here
     margin: float  # cost(G2) - cost(G1) on the alternative (true costs)
     alternative: Rewards  # the robot the learner must also get right
-    weights: dict[tuple[int, int], float]  # the walk's best split of trials between them
+    weights: dict[tuple[int, int], float]  # the saddle's circulation: trials per arc (fraction)
 
 
 def _rows(t, g1: tuple, g2: tuple, J1: np.ndarray, J2: np.ndarray, arcs: list,
@@ -187,7 +187,7 @@ def _rows(t, g1: tuple, g2: tuple, J1: np.ndarray, J2: np.ndarray, arcs: list,
     for L in range(3):
         s1 = signs[kinks1.index(L)] if L in kinks1 else np.sign(J1[L])
         for n, arc in enumerate(arcs):
-            if arc in in1:  # cost(G1) goes down by the closure
+            if arc in in1:  # what raises cost(G1) widens the gap
                 close[n, L] -= a[L] - b[L] * s1
             if arc in in2 and not (b[L] > 0 and J2[L] == 0):
                 close[n, L] += a[L] - b[L] * np.sign(J2[L])

@@ -10,6 +10,7 @@ the change of measure says how often a learner that fast on Table I must be wron
 
 from __future__ import annotations
 
+import functools
 import os
 from concurrent.futures import ProcessPoolExecutor
 
@@ -46,26 +47,37 @@ def _fixed_rounds(rounds: int, seeds: int) -> float:
     return float(np.mean(best == target))
 
 
+@functools.lru_cache(maxsize=1)
 def _alternative() -> tuple[Rewards, float, float]:
     """lambda, the rate (nats per trial) of the walk bound, and the bound."""
     b = walk_bound(paper_rewards("i-shape"), "translate+x", SIGMA, delta=0.05)
     return b.alternative, b.rate, b.trials
 
 
-def _adaptive_one(job: tuple[int, float | None, bool]) -> tuple[bool, int, float]:
-    """One run; on lambda (alt) right means naming S_I2 = 00,10,11,01."""
+CLI_BUDGET = 20 * 4 * 3  # ``manduca learn --adaptive``'s default --max-trials at K = 4
+
+
+def _adaptive_one(job: tuple[int, float | None, bool]) -> tuple[bool, int, float, bool, bool]:
+    """One run; on lambda (alt) right means naming S_I2 = 00,10,11,01. The last two: right,
+    and confident, at the CLI's default budget (the run's end if it stopped before)."""
     seed, epsilon, alt = job
     r = _alternative()[0] if alt else paper_rewards("i-shape")
     robot = SyntheticRobot(r, SIGMA, seed=seed, start=0)
     pol = AdaptivePolicy(r.states, ("translate+x",), confidence=0.95, epsilon=epsilon,
                          seed=seed, max_trials=MAX_TRIALS)
+    truth = S_I2 if alt else S_I1
+    at_budget = None
     while not pol.done():
         i, j = pol.next_transition(robot.state)
         _, _, d = robot.move(j)
         pol.observe(i, j, *d)
-    truth = S_I2 if alt else S_I1
-    return (tuple(pol.best()["translate+x"]) == truth, pol.trials,
-            pol.confidence()["translate+x"])
+        if pol.trials == CLI_BUDGET and not pol.done():
+            at_budget = (tuple(pol.best()["translate+x"]) == truth, False)
+    right = tuple(pol.best()["translate+x"]) == truth
+    conf = pol.confidence()["translate+x"]
+    if at_budget is None:
+        at_budget = (right, conf >= 0.95)
+    return (right, pol.trials, conf) + at_budget
 
 
 S_I2 = ("00", "10", "11", "01")
@@ -121,6 +133,9 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
     claimed = conf >= 0.95
     calib = right[claimed].mean() if claimed.any() else float("nan")
     se = np.sqrt(right.mean() * (1 - right.mean()) / len(right))
+    right_b = np.array([o[3] for o in out])
+    sure_b = np.array([o[4] for o in out])
+    used_b = np.minimum(trials, CLI_BUDGET)
     opt = "--confidence 0.95" + (f" --epsilon {epsilon:g}" if epsilon is not None else "")
     return [
         (f"adaptive ({opt}), {SEEDS} seeds",
@@ -129,6 +144,10 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
          "goal >= 95% with <= 400 trials; plain top-two TS: 470-570"),
         (f"  calibration: runs that claimed >= 95%{' (within epsilon)' if epsilon else ''}",
          f"{claimed.sum()} of {len(claimed)} runs, {calib:.1%} right", "goal: >= 95% right"),
+        (f"  within the CLI's default budget (--max-trials {CLI_BUDGET}, 20 rounds' worth)",
+         f"{right_b.mean():.1%} right, mean {used_b.mean():.0f} trials; {sure_b.sum()} "
+         f"stopped confident, {right_b[sure_b].mean():.1%} of them right",
+         "fixed 20 rounds (240 trials): the first row"),
     ] + _alt_rows(ex, epsilon, rate, right.mean(), trials.mean())
 
 
