@@ -29,6 +29,7 @@ MAX_TRIALS = 3000
 EPSILONS = (None, 0.25, 0.5)  # the default stop, and two indifference zones
 SIGMA = 3.0
 S_I1 = ("01", "10", "11")
+S_I2 = ("00", "10", "11", "01")  # the runner-up, best on lambda
 
 
 def _fixed_rounds(rounds: int, seeds: int) -> float:
@@ -80,7 +81,6 @@ def _adaptive_one(job: tuple[int, float | None, bool]) -> tuple[bool, int, float
     return (right, pol.trials, conf) + at_budget
 
 
-S_I2 = ("00", "10", "11", "01")
 ROBOTS = 200  # calibration across robots: Table I + N(0, ROBOT_SPREAD^2) per entry
 ROBOT_SPREAD = 2.0
 
@@ -146,9 +146,13 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
          f"{claimed.sum()} of {len(claimed)} runs, {calib:.1%} right", "goal: >= 95% right"),
         (f"  within the CLI's default budget (--max-trials {CLI_BUDGET}, 20 rounds' worth)",
          f"{right_b.mean():.1%} right, mean {used_b.mean():.0f} trials; {sure_b.sum()} "
-         f"stopped confident, {right_b[sure_b].mean():.1%} of them right",
+         f"stopped confident, {_share(right_b, sure_b)} of them right",
          "fixed 20 rounds (240 trials): the first row"),
     ] + _alt_rows(ex, epsilon, rate, right.mean(), trials.mean())
+
+
+def _share(right: np.ndarray, among: np.ndarray) -> str:
+    return f"{right[among].mean():.1%}" if among.any() else "-"
 
 
 def _alt_rows(ex: ProcessPoolExecutor, epsilon: float | None, rate: float, p: float,
@@ -160,11 +164,10 @@ def _alt_rows(ex: ProcessPoolExecutor, epsilon: float | None, rate: float, p: fl
     right = np.array([o[0] for o in out])
     trials = np.array([o[1] for o in out])
     claimed = np.array([o[2] for o in out]) >= 0.95
-    calib = right[claimed].mean() if claimed.any() else float("nan")
     floor = kl_floor(p, (mean_trials + 1) * rate)
     return [(f"  on lambda (S_I2 best by 1), {ALT_SEEDS} seeds",
              f"{right.mean():.1%} right, mean {trials.mean():.0f} trials; "
-             f"{claimed.sum()} claimed >= 95%, {calib:.1%} of them right",
+             f"{claimed.sum()} claimed >= 95%, {_share(right, claimed)} of them right",
              f"with {p:.1%} right in {mean_trials:.0f} trials on Table I, any learner "
              f"names S_I1 here >= {floor:.1%} of the time")]
 
@@ -178,15 +181,15 @@ def run() -> list[tuple[str, str, str]]:
         ("fixed rounds needed for 95% correct",
          f"{need} rounds = {need * 12 if need else '?'} trials", "reference: about 2,100"),
     ]
-    b_ref = paper_rewards("i-shape")
-    b = lower_bound(b_ref, "translate+x", SIGMA, delta=0.05)
+    table1 = paper_rewards("i-shape")
+    b = lower_bound(table1, "translate+x", SIGMA, delta=0.05)
     rows.append(("lower bound: any learner right >= 95% on every robot (Garivier-Kaufmann)",
                  f"mean trials >= {b.trials:.0f} here (T* = {b.t_star:.0f} x kl(0.05, 0.95); "
                  f"gap {b.gap:g} over {len(b.weights)} decisive transitions, x and y only)",
                  "the goal asks <= 400: below this bound; a Bayesian stop can go below it on "
                  "one robot only by being wrong more often on others"))
     alt, rate, walk = _alternative()
-    moved = max(float(np.abs(np.asarray(alt.T[a]) - np.asarray(b_ref.T[a])).max())
+    moved = max(float(np.abs(np.asarray(alt.T[a]) - np.asarray(table1.T[a])).max())
                 for a in alt.T)
     rows.append(("lower bound counting the walk and the kinks: a learner right >= 95% on "
                  "Table I and on lambda",
