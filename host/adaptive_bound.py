@@ -89,10 +89,16 @@ class TrialBound:
     weights: dict[tuple[int, int], float]  # the best allocation w_a over the decisive arcs
 
 
+def _sums(T: np.ndarray, cycle: tuple[int, ...]) -> np.ndarray:
+    """J_L of a circuit (x, y, theta) under the means T (3, K, K); () is standing still."""
+    arcs = arcs_of(cycle) if len(cycle) > 1 else []
+    return np.array([sum(T[L][i, j] for i, j in arcs) for L in range(3)], dtype=float)
+
+
 def _gradient(T: np.ndarray, task, cycle: tuple[int, ...]) -> tuple[dict, list[int]]:
     """d cost / d mean per arc (a (3,) vector) and the axes at the kink (J_L == 0)."""
     arcs = arcs_of(cycle) if len(cycle) > 1 else []
-    J = np.array([sum(T[L][i, j] for i, j in arcs) for L in range(3)])
+    J = _sums(T, cycle)
     kink = [L for L in range(3) if task.b[L] > 0 and J[L] == 0]
     g = np.asarray(task.a, dtype=float) - np.asarray(task.b, dtype=float) * np.sign(J)
     return {a: g.copy() for a in arcs}, kink
@@ -107,8 +113,7 @@ def _decisive(rewards: Rewards, task: str) -> tuple:
     cands = [()] + [c for c in cs.cycles if len(c) > 1]
 
     def J(c: tuple[int, ...]) -> np.ndarray:
-        arcs = arcs_of(c) if len(c) > 1 else []
-        return np.array([sum(T[L][i, j] for i, j in arcs) for L in range(3)])
+        return _sums(T, c)
 
     costs = np.array([float(t.cost(J(c))) for c in cands])
     order = np.argsort(-costs, kind="stable")
@@ -151,7 +156,7 @@ def lower_bound(rewards: Rewards, task: str, sigma: float, delta: float = 0.05) 
     if not 0 < delta < 0.5:
         raise ValueError("delta must be in (0, 0.5)")
     t, _, g1, g2, gap, grads, J = _decisive(rewards, task)
-    # (<= : at the old boundary the gap closes exactly on the kink)
+    # a J_L exactly at reach is refused too: there the gap closes on the kink itself
     _check_linear(t, J, (g1, g2), grads, gap * (1 + 1e-12))
     norms = {a: float(np.linalg.norm(g)) for a, g in grads.items()}
     total = sum(norms.values())
@@ -223,12 +228,6 @@ def _circulations(n_arcs: int, E: np.ndarray, value, starts: int,
     return found
 
 
-def _true_cost(t, lam: np.ndarray, cycle: tuple[int, ...]) -> float:
-    J = np.array([sum(lam[L][i, j] for i, j in arcs_of(cycle)) for L in range(3)]) \
-        if cycle else np.zeros(3)
-    return float(t.cost(J))
-
-
 def walk_bound(rewards: Rewards, task: str, sigma: float, delta: float = 0.05,
                margin: float | None = None, starts: int = 8) -> WalkBound:
     """A lower bound on E[trials] that counts the walk (every trial starts where the last
@@ -259,9 +258,9 @@ def walk_bound(rewards: Rewards, task: str, sigma: float, delta: float = 0.05,
     all_arcs = [(i, j) for i in range(k) for j in range(k) if i != j]
     pos = np.array([all_arcs.index(a) for a in arcs])
     cs = circuits(k)
-    inc = cs.incidence[[n for n, c in enumerate(cs.cycles) if len(c) > 1]]
-    inc = inc[:, [i * k + j for i, j in arcs]]
-    lengths = np.asarray(cs.lengths[[n for n, c in enumerate(cs.cycles) if len(c) > 1]])
+    keep = [n for n, c in enumerate(cs.cycles) if len(c) > 1]
+    inc = cs.incidence[keep][:, [i * k + j for i, j in arcs]]
+    lengths = cs.lengths[keep]
     E = np.zeros((k, len(all_arcs)))
     for n, (i, j) in enumerate(all_arcs):
         E[i, n] += 1
@@ -287,7 +286,7 @@ def walk_bound(rewards: Rewards, task: str, sigma: float, delta: float = 0.05,
             lam = np.array(T, dtype=float)
             for n, (i, j) in enumerate(arcs):
                 lam[:, i, j] += d[n]
-            lead = _true_cost(t, lam, g2) - _true_cost(t, lam, g1)
+            lead = float(t.cost(_sums(lam, g2)) - t.cost(_sums(lam, g1)))
             if lead < m * (1 - 1e-9):
                 continue  # a mean crossed a kink: this one is no alternative
             rate = float((inc @ ((d ** 2).sum(axis=1) / (2 * sigma ** 2)) / lengths).max())
