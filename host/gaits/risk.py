@@ -93,18 +93,15 @@ def _best_rate(problem: Problem, exclude: list, deadline: float):
 def _rate_start(problem: Problem, exclude: list, deadline: float):
     """(rate, circuit) of the best allowed heuristic circuit for the rate with the risk,
     or (0, None): with lam = 0 the first solve is the risk's plain solve."""
-    from host.gaits.circuits import canonical
     from host.gaits.heuristic import best_ratio_circuits
     from host.gaits.milp import ratio_start_deadline, true_value
 
     if problem.k < 3:
         return 0.0, None
     t = problem.task
-    vmax = _vmax(problem)
-    banned = {canonical(c) for c in exclude}
     cands = best_ratio_circuits(problem.T, t.a, t.b, problem.dur,
                                 ratio_start_deadline(problem.k, deadline))
-    ok = [c for c in cands if c not in banned and _variance(problem, c) <= vmax + 1e-9]
+    ok = _allowed(problem, cands, exclude, _vmax(problem))
     if not ok:
         return 0.0, None
     rates = [true_value(problem, c) for c in ok]  # (cost - K·sqrt(V)) / D
@@ -173,7 +170,6 @@ def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: flo
     """A heuristic circuit (the plain cost's) as the first best, when it is allowed (not
     excluded, variance within the cap), so that even the first interval is solved only
     above its value. (None, -inf) otherwise."""
-    from host.gaits.circuits import canonical
     from host.gaits.heuristic import best_circuit
 
     if problem.k < 3:
@@ -181,11 +177,17 @@ def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: flo
     t = problem.task
     hc, _, pool = best_circuit(problem.T, t.a, t.b,
                                deadline=min(deadline, time.perf_counter() + 1.0))
+    ok = _allowed(problem, [hc, *pool], exclude, vmax)
+    return (ok[0], _value(problem, ok[0], lam)) if ok else (None, -math.inf)
+
+
+def _allowed(problem: Problem, cycles: list, exclude: list, vmax: float) -> list:
+    """The circuits, in order, that are not excluded and whose variance is within vmax."""
+    from host.gaits.circuits import canonical
+
     banned = {canonical(c) for c in exclude}
-    for cyc in [hc, *pool]:
-        if canonical(cyc) not in banned and _variance(problem, cyc) <= vmax + 1e-9:
-            return cyc, _value(problem, cyc, lam)
-    return None, -math.inf
+    return [c for c in cycles
+            if canonical(c) not in banned and _variance(problem, c) <= vmax + 1e-9]
 
 
 def _variance(problem: Problem, cyc: tuple[int, ...]) -> float:
