@@ -66,6 +66,21 @@ Where the default's trials go: 36% of the runs pass 500 trials and use 83% of th
 gap S_I1 - S_I2 is 0.1-0.2 against the true 1 (posterior sd ~0.46): unlucky random walks
 that a flat-prior stop at 0.95 follows until the estimate recovers.
 
+Cutting that tail with a budget (``--max-trials``) does not reach the goal either. A run
+read at B trials is the run capped at B, since the policy up to B is the same. Runs still
+going at B are right less often at B than at their own end:
+
+* default stop (400 seeds): B = 800 gives 91.5% right with a mean of 381 trials;
+  B = 1500 gives 95.3% with 518;
+* ``--epsilon 0.25`` (1200 seeds): B = 1000 gives 93.8% with 378; B = 1500 gives 95.5%
+  with 424;
+* ``--epsilon 0.2`` (400 seeds): B = 1200 gives 95.0% with 396. On the same seeds,
+  ``--epsilon 0.25`` with B = 1500 gave 95.8% with 396, against 95.3% with 438 on the
+  800 seeds after them.
+
+Every budget's claims of 0.95 stay right 95-97% of the time, since runs stopped by the
+budget claim less.
+
 The issue's goal (>= 95% correct with <= 400 trials, calibrated) is therefore not met:
 the nearest calibrated point is --epsilon 0.25 at 430. It is below what a learner that
 is right >= 95% on every robot can do on this one: ``host.adaptive_bound`` (Garivier and

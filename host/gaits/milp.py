@@ -96,6 +96,27 @@ search for any cost-C circuit with a smaller key (cost objective, key row): K = 
 mip_pool_soft_limit 2000, mip_pscost_minreliable 4; K = 32 seeds 0-3 31.6-38.6 s
 against 33.4 s), all within the noise or worse.
 
+Where K = 16's time goes, and what does not shorten it (random [-10, 10], translate+x,
+seeds 0-7): the root LP with the cuts is 134.0-138.5 against optima of 126-133, with
+|J_y| = |J_theta| = 0 in the LP; J_x alone reaches 136-139. So the work is to prove
+that no circuit whose J_x is within a few units of its maximum has |J_y| + |J_theta|
+that small. With the optimum known (a no-good on it, cutoff C - 0.5) that proof alone
+takes HiGHS 0.3-1.2 s, mostly at the root (seed 4: two restarts, about 1,900 cuts, 48
+nodes). Each of these, tried against it, stayed within the noise of single runs: HiGHS
+options (heuristic effort 0; no root reduced-cost, shifting or ZI heuristics;
+pscost_minreliable 1 or 2; lp_age_limit 5; pool_soft_limit 100: 5.5-6.8 s in all,
+against 6.5 s with the defaults); the heuristic with no kicks, 10 kicks, or a 3-point
+multiplier grid (two repeats: 30.6, 32.3 and 31.2 s in all, against 28.4 s for the
+default); the two-phase path or the Hamiltonian split instead of the lexicographic
+solve (17.7 and 14.6 s, against 12.4 s). scipy's HiGHS releases the GIL, so two solves
+can run at once on two cores, and two ways of using that were measured. Splitting the
+space on the root's successor and solving both halves in parallel took 6.1 s in all,
+against 5.6 s for the whole. The halves alone took 9.2 s: the half that holds the LP
+optimum is as hard as the whole. Racing HiGHS random seeds (K = 32 seeds 0-3, the whole
+solve, seeds 0-3 of HiGHS: 16.0-24.1, 2.4-5.2, 4.8-16.0 and 2.3-6.8 s) gains little
+from the best of two (15.98/4.86/8.28/6.69 s, against 15.98/5.15/8.28/6.82 s), and at
+K = 16 the spread across seeds is about 20 %.
+
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
 """

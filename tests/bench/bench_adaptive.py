@@ -56,29 +56,34 @@ def _alternative() -> tuple[Rewards, float, float]:
 
 
 CLI_BUDGET = 20 * 4 * 3  # ``manduca learn --adaptive``'s default --max-trials at K = 4
+# --max-trials as the way to fewer trials: each run is also read at these budgets (the
+# policy up to a budget is the same with or without it, so one run gives every row)
+BUDGETS = (CLI_BUDGET, 800, 1500)
 
 
-def _adaptive_one(job: tuple[int, float | None, bool]) -> tuple[bool, int, float, bool, bool]:
-    """One run; on lambda (alt) right means naming S_I2 = 00,10,11,01. The last two: right,
-    and confident, at the CLI's default budget (the run's end if it stopped before)."""
+def _adaptive_one(job: tuple[int, float | None, bool]
+                  ) -> tuple[bool, int, float, dict[int, tuple[bool, bool]]]:
+    """One run; on lambda (alt) right means naming S_I2 = 00,10,11,01. The last: per
+    budget in BUDGETS, right and confident at that many trials (the run's end if it
+    stopped before)."""
     seed, epsilon, alt = job
     r = _alternative()[0] if alt else paper_rewards("i-shape")
     robot = SyntheticRobot(r, SIGMA, seed=seed, start=0)
     pol = AdaptivePolicy(r.states, ("translate+x",), confidence=0.95, epsilon=epsilon,
                          seed=seed, max_trials=MAX_TRIALS)
     truth = S_I2 if alt else S_I1
-    at_budget = None
+    at_budget: dict[int, tuple[bool, bool]] = {}
     while not pol.done():
         i, j = pol.next_transition(robot.state)
         _, _, d = robot.move(j)
         pol.observe(i, j, *d)
-        if pol.trials == CLI_BUDGET and not pol.done():
-            at_budget = (tuple(pol.best()["translate+x"]) == truth, False)
+        if pol.trials in BUDGETS and not pol.done():
+            at_budget[pol.trials] = (tuple(pol.best()["translate+x"]) == truth, False)
     right = tuple(pol.best()["translate+x"]) == truth
     conf = pol.confidence()["translate+x"]
-    if at_budget is None:
-        at_budget = (right, conf >= 0.95)
-    return (right, pol.trials, conf) + at_budget
+    for b in BUDGETS:
+        at_budget.setdefault(b, (right, conf >= 0.95))
+    return right, pol.trials, conf, at_budget
 
 
 ROBOTS = 200  # calibration across robots: Table I + N(0, ROBOT_SPREAD^2) per entry
@@ -133,9 +138,9 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
     claimed = conf >= 0.95
     calib = right[claimed].mean() if claimed.any() else float("nan")
     se = np.sqrt(right.mean() * (1 - right.mean()) / len(right))
-    right_b = np.array([o[3] for o in out])
-    sure_b = np.array([o[4] for o in out])
-    used_b = np.minimum(trials, CLI_BUDGET)
+    budget = {b: (np.array([o[3][b][0] for o in out]), np.array([o[3][b][1] for o in out]),
+                  np.minimum(trials, b)) for b in BUDGETS}
+    right_b, sure_b, used_b = budget[CLI_BUDGET]
     opt = "--confidence 0.95" + (f" --epsilon {epsilon:g}" if epsilon is not None else "")
     return [
         (f"adaptive ({opt}), {SEEDS} seeds",
@@ -148,6 +153,10 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
          f"{right_b.mean():.1%} right, mean {used_b.mean():.0f} trials; {sure_b.sum()} "
          f"stopped confident, {_share(right_b, sure_b)} of them right",
          "fixed 20 rounds (240 trials): the first row"),
+        ("  a budget instead: " + ", ".join(f"--max-trials {b}" for b in BUDGETS[1:]),
+         "; ".join(f"{b}: {budget[b][0].mean():.1%} right, mean {budget[b][2].mean():.0f}"
+                   for b in BUDGETS[1:]),
+         "goal >= 95% with <= 400 trials on average"),
     ] + _alt_rows(ex, epsilon, rate, right.mean(), trials.mean())
 
 
