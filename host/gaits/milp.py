@@ -115,7 +115,12 @@ against 5.6 s for the whole. The halves alone took 9.2 s: the half that holds th
 optimum is as hard as the whole. Racing HiGHS random seeds (K = 32 seeds 0-3, the whole
 solve, seeds 0-3 of HiGHS: 16.0-24.1, 2.4-5.2, 4.8-16.0 and 2.3-6.8 s) gains little
 from the best of two (15.98/4.86/8.28/6.69 s, against 15.98/5.15/8.28/6.82 s), and at
-K = 16 the spread across seeds is about 20 %.
+K = 16 the spread across seeds is about 20 %. A cap J_x <= max J_x (one solve of
+0.03-0.3 s) changed the proof from 6.9 to 6.5 s in all. HiGHS without restarts
+(mip_allow_restart off) is reachable only through scipy's private ``_Highs``, not through
+milp's options. It cut the proof from 14.5 to 10.8 s in all (two repeats) and the whole
+solve from 28.5 to 24.0 s, but seeds 1 and 6 got slower (2.0 -> 2.7 s), and at K = 32
+(seeds 0-3) it went from 31.5 to 70.9 s. Left out.
 
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
