@@ -34,7 +34,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "and meta.json. Ctrl-C stops the robot; --resume continues.",
                        epilog="Examples: manduca learn --pose sim --rounds 20 --name table\n"
                        "          manduca learn --pose csv:track.csv,offset=3.5\n"
-                       "          manduca learn --resume runs/table\n\n"
+                       "          manduca learn --resume runs/table\n"
+                       "          manduca learn --pose sim --adaptive --tasks translate+x "
+                       "--epsilon 0.25\n\n"
                        "Resume: the schedule position comes from trials.jsonl (no recorded "
                        "trial is lost or repeated);\nthe robot's state is read from the device; "
                        "a move to the next trial's start state is recorded\nas a repositioning "
@@ -60,15 +62,19 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="retries of a timed-out or stalled transition before pausing (2)")
     p.add_argument("--adaptive", action="store_true",
                    help="after one Euler round, run only the transitions that decide the best "
-                   "gaits, until --confidence (issue #7)")
+                   "gaits, until --confidence is reached or --max-trials is spent; reports "
+                   "each gait and the confidence it reached")
     p.add_argument("--confidence", type=float, default=None,
                    help="with --adaptive: stop when P(the chosen gaits are the best) reaches "
                    f"this ({DEFAULT_CONFIDENCE})")
     p.add_argument("--epsilon", type=float, default=None,
-                   help="with --adaptive: stop when the chosen gait is within E of the best")
+                   help="with --adaptive: stop when P(the chosen gait is within E of the "
+                   "best) reaches --confidence (E in reward units per gait cycle, e.g. 0.25)")
     p.add_argument("--tasks", default=DEFAULT_TASKS, help=f"with --adaptive ({DEFAULT_TASKS})")
     p.add_argument("--max-trials", type=int, default=None,
-                   help="with --adaptive: budget of transitions (default 20 rounds' worth)")
+                   help="with --adaptive: budget of transitions, moves to reach one "
+                   "included (default 20 rounds' worth, 20·K·(K-1)); when it is spent the "
+                   "run ends with the confidence reached")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_learn)
 

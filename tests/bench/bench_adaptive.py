@@ -6,6 +6,8 @@ every robot, ignoring the walk; and on Table I and on one robot next to it, lamb
 (Table I with the decisive means moved by a quarter of a unit at most, so that S_I2
 beats S_I1 by 1), counting the walk and the kinks. Each setting also runs on lambda:
 the change of measure says how often a learner that fast on Table I must be wrong there.
+Each run is also read at --max-trials budgets (BUDGETS), to show whether a budget that
+cuts the long runs short buys the goal.
 """
 
 from __future__ import annotations
