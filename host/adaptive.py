@@ -71,7 +71,7 @@ read at B trials is the run capped at B, since the policy up to B is the same. R
 going at B are right less often at B than at their own end:
 
 * default stop (400 seeds): B = 800 gives 91.5% right with a mean of 381 trials;
-  B = 1500 gives 95.3% with 518;
+  B = 1500 gives 95.2% with 518;
 * ``--epsilon 0.25`` (1200 seeds): B = 1000 gives 93.8% with 378; B = 1500 gives 95.5%
   with 424;
 * ``--epsilon 0.2`` (400 seeds): B = 1200 gives 95.0% with 396. On the same seeds,
@@ -80,6 +80,8 @@ going at B are right less often at B than at their own end:
 
 Every budget's claims of 0.95 stay right 95-97% of the time, since runs stopped by the
 budget claim less.
+The bench prints these with their standard errors (400 seeds: about ±1% correct and
+±20 trials), which is why the 1200-seed figures above are the ones to go by.
 
 The issue's goal (>= 95% correct with <= 400 trials, calibrated) is therefore not met:
 the nearest calibrated point is --epsilon 0.25 at 430. It is below what a learner that

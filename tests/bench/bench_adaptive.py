@@ -146,8 +146,8 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
     opt = "--confidence 0.95" + (f" --epsilon {epsilon:g}" if epsilon is not None else "")
     return [
         (f"adaptive ({opt}), {SEEDS} seeds",
-         f"{right.mean():.1%} ± {se:.1%} correct, mean {trials.mean():.0f} trials "
-         f"(median {np.median(trials):.0f}, max {trials.max()})",
+         f"{right.mean():.1%} ± {se:.1%} correct, mean {trials.mean():.0f} ± "
+         f"{_se(trials):.0f} trials (median {np.median(trials):.0f}, max {trials.max()})",
          "goal >= 95% with <= 400 trials; plain top-two TS: 470-570"),
         (f"  calibration: runs that claimed >= 95%{' (within epsilon)' if epsilon else ''}",
          f"{claimed.sum()} of {len(claimed)} runs, {calib:.1%} right", "goal: >= 95% right"),
@@ -156,10 +156,16 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
          f"stopped confident, {_share(right_b, sure_b)} of them right",
          "fixed 20 rounds (240 trials): the first row"),
         ("  a budget instead: " + ", ".join(f"--max-trials {b}" for b in BUDGETS[1:]),
-         "; ".join(f"{b}: {budget[b][0].mean():.1%} right, mean {budget[b][2].mean():.0f}"
-                   for b in BUDGETS[1:]),
+         "; ".join(f"{b}: {budget[b][0].mean():.1%} ± {_se(budget[b][0]):.1%} right, mean "
+                   f"{budget[b][2].mean():.0f} ± {_se(budget[b][2]):.0f}" for b in BUDGETS[1:]),
          "goal >= 95% with <= 400 trials on average"),
     ] + _alt_rows(ex, epsilon, rate, right.mean(), trials.mean())
+
+
+def _se(x: np.ndarray) -> float:
+    """Standard error of the mean of x (of a share, for booleans)."""
+    x = np.asarray(x, dtype=float)
+    return float(x.std(ddof=1) / np.sqrt(len(x))) if len(x) > 1 else float("nan")
 
 
 def _share(right: np.ndarray, among: np.ndarray) -> str:
