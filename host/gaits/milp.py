@@ -120,7 +120,13 @@ K = 16 the spread across seeds is about 20 %. A cap J_x <= max J_x (one solve of
 (mip_allow_restart off) is reachable only through scipy's private ``_Highs``, not through
 milp's options. It cut the proof from 14.5 to 10.8 s in all (two repeats) and the whole
 solve from 28.5 to 24.0 s, but seeds 1 and 6 got slower (2.0 -> 2.7 s), and at K = 32
-(seeds 0-3) it went from 31.5 to 70.9 s. Left out.
+(seeds 0-3) it went from 31.5 to 70.9 s. Left out. At K = 32, better incumbents were tried
+again (seeds 0-7, optima 300/300/299/293/300/303/296/296; the heuristic 285/290/295/
+278/296/290/290/287). LP-guided rounding (assignments on the separated LP's x plus noise,
+then the local search, 0.3-0.5 s) gave 295/293/290/287/292/299/287/280. Local branching
+(at most 8 of the incumbent's arcs dropped, cutoff above it) needed about 5 s per
+neighbourhood and got to 292/296/-/282/-/-/292/- in 6 s. Neither reaches the optimum
+that would make phase one fast.
 
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
