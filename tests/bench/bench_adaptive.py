@@ -139,14 +139,13 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
     conf = np.array([o[2] for o in out])
     claimed = conf >= 0.95
     calib = right[claimed].mean() if claimed.any() else float("nan")
-    se = np.sqrt(right.mean() * (1 - right.mean()) / len(right))
     budget = {b: (np.array([o[3][b][0] for o in out]), np.array([o[3][b][1] for o in out]),
                   np.minimum(trials, b)) for b in BUDGETS}
     right_b, sure_b, used_b = budget[CLI_BUDGET]
     opt = "--confidence 0.95" + (f" --epsilon {epsilon:g}" if epsilon is not None else "")
     return [
         (f"adaptive ({opt}), {SEEDS} seeds",
-         f"{right.mean():.1%} ± {se:.1%} correct, mean {trials.mean():.0f} ± "
+         f"{right.mean():.1%} ± {_se(right):.1%} correct, mean {trials.mean():.0f} ± "
          f"{_se(trials):.0f} trials (median {np.median(trials):.0f}, max {trials.max()})",
          "goal >= 95% with <= 400 trials; plain top-two TS: 470-570"),
         (f"  calibration: runs that claimed >= 95%{' (within epsilon)' if epsilon else ''}",
