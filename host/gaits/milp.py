@@ -127,6 +127,9 @@ then the local search, 0.3-0.5 s) gave 295/293/290/287/292/299/287/280. Local br
 (at most 8 of the incumbent's arcs dropped, cutoff above it) needed about 5 s per
 neighbourhood and got to 292/296/-/282/-/-/292/- in 6 s. Neither reaches the optimum
 that would make phase one fast.
+Reduced-cost fixing from the separated root LP before the K = 16 proof (106-152 of
+240 arcs fixed) took 13.4 s in all against 14.1 s (two repeats): within the noise.
+Presolve off took 17.8 s against 10.0 s.
 
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
