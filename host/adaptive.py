@@ -79,9 +79,9 @@ going at B are right less often at B than at their own end:
   800 seeds after them.
 
 Every budget's claims of 0.95 stay right 95-97% of the time, since runs stopped by the
-budget claim less.
-The bench prints these with their standard errors (400 seeds: about ±1% correct and
-±20 trials), which is why the 1200-seed figures above are the ones to go by.
+budget claim less. The bench prints these with their standard errors (400 seeds:
+about ±1% correct and ±20 trials), which is why the 1200-seed figures above are the
+ones to go by.
 
 The issue's goal (>= 95% correct with <= 400 trials, calibrated) is therefore not met:
 the nearest calibrated point is --epsilon 0.25 at 430. It is below what a learner that

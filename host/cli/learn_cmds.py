@@ -2,7 +2,8 @@
 
     manduca learn [--port auto] [--pose sim|csv:FILE|manual] [--rounds 20]
                   [--name NAME | --resume RUN_DIR] [--settle S] [--weights x=1,y=1,theta=1]
-                  [--adaptive [--confidence 0.95] [--epsilon E] [--tasks translate+x,...]]
+                  [--adaptive [--confidence 0.95] [--epsilon E] [--tasks translate+x,...]
+                              [--max-trials N]]
 """
 
 from __future__ import annotations
