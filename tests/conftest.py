@@ -2,7 +2,8 @@
 
 ``--port`` runs the end-to-end tests against a real board (e.g. /dev/ttyACM0)
 instead of the emulator; tests that need the emulator's ground truth or fault
-injection are skipped then, with the reason. Missing tools skip loudly.
+injection are skipped then, with the reason. A real board is one device, so
+``--port`` refuses pytest-xdist workers (``-n 0``). Missing tools skip loudly.
 """
 
 from __future__ import annotations
@@ -17,6 +18,13 @@ def pytest_addoption(parser: pytest.Parser) -> None:
                      help="serial port of a real board; default: start the emulator")
     parser.addoption("--sim-speed", type=float, default=20.0,
                      help="emulator speed factor for end-to-end tests (default 20)")
+
+
+def pytest_configure(config: pytest.Config) -> None:
+    jobs = getattr(config.option, "numprocesses", None)  # pytest-xdist's -n
+    if config.getoption("--port") and jobs not in (None, 0):
+        raise pytest.UsageError(f"--port drives one real board, so it cannot be shared by "
+                                f"-n {jobs} workers: run it in one process (-n 0)")
 
 
 @pytest.fixture(scope="session")

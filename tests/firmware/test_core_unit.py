@@ -16,6 +16,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.buildlock import make_in_root
 from tests.conftest import require_tool
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -59,8 +60,7 @@ def _run(cmd: list[str], env: dict[str, str] | None = None) -> str:
 
 
 def test_unit_tests_via_make() -> None:
-    proc = subprocess.run(["make", "--no-print-directory", "fw-unit-tests"], cwd=ROOT,
-                          capture_output=True, text=True, timeout=300)
+    proc = make_in_root("fw-unit-tests", capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout[-4000:] + proc.stderr[-4000:]
     m = SUMMARY.search(proc.stdout)
     assert m and m.group(2) == "0"

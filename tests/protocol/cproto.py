@@ -8,13 +8,13 @@ and each one's size is compared with the C ``msg_struct_size()``.
 from __future__ import annotations
 
 import ctypes as C
-import subprocess
 from functools import cache
 from pathlib import Path
 from typing import Any
 
 import protocol
 from protocol.schema import Field, Message, Struct
+from tests.buildlock import make_in_root
 
 ROOT = Path(__file__).resolve().parents[2]
 LIB = ROOT / "build" / "protocol" / "libmanduca_proto.so"
@@ -41,8 +41,7 @@ class DecoderT(C.Structure):
 
 def build_library() -> Path:
     """make the shared library (up to date with its sources); the path."""
-    subprocess.run(["make", "--no-print-directory", "-s", "-C", str(ROOT), str(LIB)],
-                   check=True, capture_output=True, text=True)
+    make_in_root("-s", str(LIB), check=True, capture_output=True, text=True)
     return LIB
 
 

@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import pytest
 
 from protocol.fuzz import run as fuzz_run
+from tests.buildlock import make_in_root
 from tests.conftest import require_tool
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -17,8 +17,7 @@ FUZZER = ROOT / "build" / "protocol" / "fuzz_frame"
 @pytest.mark.timeout(180)
 def test_short_fuzz_run_finds_no_crash(tmp_path: Path) -> None:
     require_tool("clang", "libFuzzer on the C frame decoder")
-    res = subprocess.run(["make", "--no-print-directory", "-s", "-C", str(ROOT), str(FUZZER)],
-                         capture_output=True, text=True)
+    res = make_in_root("-s", str(FUZZER), capture_output=True, text=True)
     if res.returncode != 0 and "libclang_rt" in res.stderr:
         pytest.skip("SKIPPED LOUDLY: clang has no libFuzzer/ASan runtime (apt-get install "
                     "libclang-rt-dev), so the fuzz run is not tested")

@@ -9,7 +9,6 @@ missing and motion refused. Everything goes through the project's own host link
 from __future__ import annotations
 
 import os
-import subprocess
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -18,6 +17,7 @@ import pytest
 
 import protocol
 from host.device import Device, NackError
+from tests.buildlock import make_in_root
 from tests.conftest import require_tool
 from tests.qemu.qemu_board import QemuBoard
 
@@ -32,7 +32,7 @@ def board() -> Iterator[QemuBoard]:
     require_tool("qemu-system-arm", "the QEMU boot of the ARM image")
     if not ELF.is_file():
         require_tool("arm-none-eabi-gcc", "the QEMU image build")
-        subprocess.run(["make", "-s", "-C", str(ROOT), str(ELF)], check=True)
+        make_in_root("-s", str(ELF), check=True)
     with QemuBoard(ELF) as b:
         yield b
         assert b.alive(), f"QEMU exited during the test (firmware fault?): {b.output()[-400:]}"

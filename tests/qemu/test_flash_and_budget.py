@@ -13,6 +13,7 @@ from pathlib import Path
 
 import pytest
 
+from tests.buildlock import make_in_root
 from tests.conftest import require_tool
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -98,11 +99,10 @@ def test_unknown_probe_is_refused(tmp_path: Path) -> None:
 
 def test_budget_check_fails_an_image_over_budget() -> None:
     require_tool("arm-none-eabi-gcc", "the firmware size budget check")
-    r = subprocess.run(["make", "-s", "-C", str(ROOT), "firmware", "FW_FLASH_MAX=1024"],
-                       capture_output=True, text=True, timeout=300)
+    r = make_in_root("-s", "firmware", "FW_FLASH_MAX=1024", capture_output=True, text=True,
+                     timeout=300)
     assert r.returncode != 0
     assert "over budget" in r.stdout + r.stderr
-    ok = subprocess.run(["make", "-s", "-C", str(ROOT), "firmware"],
-                        capture_output=True, text=True, timeout=300)
+    ok = make_in_root("-s", "firmware", capture_output=True, text=True, timeout=300)
     assert ok.returncode == 0, ok.stdout + ok.stderr
     assert "of 32768" in ok.stdout and "of 8192" in ok.stdout
