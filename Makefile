@@ -30,6 +30,7 @@ help:
 	@echo "manduca - make targets"
 	@echo "  make demo        learn, optimise and run gaits on the emulator; writes runs/demo-*/"
 	@echo "  make test        every test, Python and C (installs what it needs)"
+	@echo "                   pytest runs on every core (up to 4); PYTEST_JOBS=0 for one process"
 	@echo "  make firmware    cross-build the STM32F411 image and check the size budget"
 	@echo "  make flash       flash the Nucleo-F411RE (PROBE=openocd|st-flash)"
 	@echo "  make sim         build the emulator's shared library"
@@ -88,8 +89,11 @@ test: $(STAMP) $(SYS_STAMP)
 
 test-c: $(TEST_C_TARGETS)
 
+# pytest workers (pytest-xdist): one per core, at most 4; PYTEST_JOBS=0 runs in one process
+PYTEST_JOBS ?= auto
 test-py: $(STAMP) sim
-	@rc=0; $(VENV)/bin/ruff check . || rc=1; $(VENV)/bin/pytest -q || rc=1; exit $$rc
+	@rc=0; $(VENV)/bin/ruff check . || rc=1; \
+	$(VENV)/bin/pytest -q -n $(PYTEST_JOBS) --maxprocesses=4 --dist worksteal || rc=1; exit $$rc
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
