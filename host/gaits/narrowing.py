@@ -19,7 +19,11 @@ of that cost, so phase two (the tie-break) keeps them.
   the level solves without HiGHS's search heuristics (RENS, RINS, feasibility jump; K =
   64 seeds 3/4/0/1: 69/56/15/14 s against 120/30/3.9/2.5 s with them), iterating the
   fixing (the LP bound does not move), and the LP of each free arc fixed to 1 (seed 3:
-  175 more arcs fixed in 17.7 s, the level's solve no faster).
+  175 more arcs fixed in 17.7 s, the level's solve no faster), and a cap row (cost <= L)
+  on the last level, so that its first circuit ends the solve (seed 3, level 628 alone:
+  103 s against 89 s). There, finding the circuit is the slow part, and the heuristic
+  gets nowhere near it: 629/623/615/621 on seeds 0-3 (616 on seed 2 with 200 kicks per
+  start), against optima of 634/636/634/628.
 * **Hamiltonian split** (HAM_MIN_K <= K < LEVELS_MIN_K): when the root LP of the
   circuits that skip a state is clearly below that of the circuits through every state
   (random data: by 5-8 at K = 32), the best Hamiltonian circuit is solved first (every
