@@ -136,7 +136,7 @@ default took 10.5 and 11.3 s in the same session): lazy cuts without the MTZ row
 separation before it 11.3 s; the heuristic without kicks 11.7 and 12.7 s (seeds 0-11:
 the optimum on 6 of 12 in 0.1 s without kicks, on 8 of 12 in 0.25-0.31 s with them).
 At K = 32 seed 0 phase two is one probe: with 0 -> 11 fixed, is there a circuit of cost
-300 whose third state is below 23? Refuting that took 5.4 s of the 5.9 s.
+300 whose third state is below 23? Refuting that took 5.4 s of its 6.1 s.
 
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
