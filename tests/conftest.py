@@ -11,6 +11,12 @@ from __future__ import annotations
 import shutil
 
 import pytest
+from hypothesis import settings
+
+# no per-example deadline: speed is for `make bench`, and pytest-xdist's workers share the
+# cores, so a cheap example can still stall past hypothesis's default 200 ms
+settings.register_profile("manduca", deadline=None)
+settings.load_profile("manduca")
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:
