@@ -752,7 +752,10 @@ def first_lexicographic(model: CycleModel, deadline: float):
     joins the known circuits (or replaces them, when it costs more), and from then on
     the least key is proven, so its length, root and (root 0) second state are fixed
     by bounds while the solve repeats until nothing new is found.
-    Returns (cycle, proven, gap, status) like ``best_cycle``."""
+    Returns (cycle, proven, gap, status) like ``best_cycle``, or None when the solves
+    meet more than MAX_TIES ties (the heuristic's own are not counted: where the best is
+    standing still, it can bring dozens of circuits of cost 0): ``best_cycle``'s probing
+    then orders them position by position."""
     from host.gaits.heuristic import best_circuit
 
     p, k = model.p, model.k
@@ -767,6 +770,7 @@ def first_lexicographic(model: CycleModel, deadline: float):
     n_extra = len(model.extra)
     fixed = (dict(model.lb_fix), dict(model.ub_fix))
     key_proven = False
+    met = 0  # ties the solves found at the current cost
 
     def order(cy):
         return len(cy), canonical(cy)
@@ -795,12 +799,13 @@ def first_lexicographic(model: CycleModel, deadline: float):
                     best, cost = new, v
                 return best, False, _lex_gap(res, w, cost), "ok"
             if v > cost + 0.5:
-                cost, known = v, [new]
+                cost, known, met = v, [new], 0
             else:
                 known.append(new)
+                met += 1
             key_proven = True
-            if len(known) > MAX_TIES:
-                return min(known, key=order), False, 0.0, "ok"
+            if met > MAX_TIES:
+                return None
     finally:
         del model.extra[n_extra:]
         model.lb_fix, model.ub_fix = fixed

@@ -94,3 +94,33 @@ def test_time_limit_reports_the_incumbent_and_not_optimal() -> None:
     assert res.optimal is False and res.method == "milp"
     assert len(res.best.states) >= 2  # the heuristic's circuit, never nothing
     assert res.gap is None or res.gap >= 0.0
+
+
+# hypothesis found these (K = 8, translate-y): the best cost is 0, and the heuristic
+# brings 36 circuits of cost 0
+POOL_36 = {
+    "Tx": "0 -2 1 1 1 0 -1 0; -3 0 -1 0 -1 0 -3 0; 0 0 0 2 0 0 0 2; -1 2 -3 0 1 -3 2 -3;"
+          "3 0 -2 3 0 -3 -2 -2; 1 1 3 -3 3 0 -3 -2; -2 3 2 -1 -2 -1 0 2; -2 -2 0 2 2 -3 -2 0",
+    "Ty": "0 2 -2 0 -2 -1 -1 0; 1 0 -3 -2 3 -1 -2 0; 2 -3 0 -3 2 -2 1 -1; 1 3 0 0 0 3 0 -3;"
+          "-3 -2 -3 -1 0 1 2 1; 0 0 2 2 1 0 1 -1; -2 2 -1 0 -2 0 0 1; -1 0 -1 3 -3 -2 2 0",
+    "Ttheta": "0 2 -2 0 -2 -1 -1 0; 1 0 -3 -2 3 -1 -2 0; 2 -3 0 -3 2 -2 1 -1; 0 3 0 0 0 0 0 -3;"
+              "-3 -2 -3 -1 0 1 0 1; 0 0 2 2 0 0 0 -1; -2 0 -1 0 -2 0 0 0; -1 0 -1 0 -3 -2 0 0",
+}
+
+
+def test_a_heuristic_pool_of_many_cost_zero_ties_is_still_proven() -> None:
+    """Where the best cost is 0, as standing still's, the heuristic brings dozens of
+    ties. The proof caps the ties its own solves meet, not those (it once returned
+    optimal false here, and only one of --top 2)."""
+    T = {a: np.array([[float(v) for v in row.split()] for row in m.split(";")])
+         for a, m in POOL_36.items()}
+    r = Rewards(3, 2, all_states(3, 2), T)
+    t = TASKS["translate-y"]
+    pool = heur.best_circuit(np.stack([T[a] for a in ("Tx", "Ty", "Ttheta")]), t.a, t.b)[2]
+    assert len(pool) > milp.MAX_TIES  # the case this test is about
+    agree(r, 2, task="translate-y")
+    zero = {a: np.zeros((16, 16)) for a in ("Tx", "Ty", "Ttheta")}  # every circuit costs 0
+    res = optimize(Rewards(4, 2, all_states(4, 2), zero), "translate+x", top=2,
+                   method="milp")
+    assert res.optimal and res.stats["tie_break_proven"]
+    assert [g.states for g in res.ranked] == [["0000", "0001"], ["0000", "0010"]]
