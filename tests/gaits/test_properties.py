@@ -48,7 +48,7 @@ def test_best_cost_equals_brute_force(r: Rewards, task: str) -> None:
     assert abs(max(res.best.cost, 0.0) - brute_best(r.T, t.a, t.b)) < 1e-9
 
 
-@settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(rewards(shapes=[(1, 2), (2, 2), (3, 2)], lo=-3, hi=3))
 def test_enumeration_and_milp_agree_on_every_task(r: Rewards) -> None:
     for task in TASKS:
