@@ -124,3 +124,20 @@ def test_a_heuristic_pool_of_many_cost_zero_ties_is_still_proven() -> None:
                    method="milp")
     assert res.optimal and res.stats["tie_break_proven"]
     assert [g.states for g in res.ranked] == [["0000", "0001"], ["0000", "0010"]]
+
+
+def test_more_ties_than_the_lexicographic_proof_takes_go_to_probing() -> None:
+    """x = 1 on every arc: all 5040 circuits through the 8 states tie. The lexicographic
+    proof meets more than MAX_TIES of them and hands over to the probing path, which
+    proves the canonical first (it used to stop there with optimal false)."""
+    k = 8
+    T = {"Tx": 1.0 - np.eye(k), "Ty": np.zeros((k, k)), "Ttheta": np.zeros((k, k))}
+    r = Rewards(3, 2, all_states(3, 2), T)
+    with pytest.MonkeyPatch.context() as mp:
+        calls = []
+        real = milp.first_lexicographic
+        mp.setattr(milp, "first_lexicographic", lambda *a: calls.append(real(*a)) or calls[-1])
+        agree(r, 1, task="translate+x")
+    assert calls == [None]  # the hand-over happened
+    res = optimize(r, "translate+x", top=1, method="milp")
+    assert res.stats["tie_break_proven"] and res.best.states == all_states(3, 2)
