@@ -80,8 +80,10 @@ class OptimizeResult:
             "gap": self.gap if self.gap is not None and math.isfinite(self.gap) else None,
             # false when more circuits tie at the proven cost than the MILP's tie search
             # collects, or the time limit came after the cost was proven: the cost is
-            # proven, the canonical order among the gaits of that cost not
-            "tie_break_proven": bool(self.stats.get("tie_break_proven", True)),
+            # proven, the canonical order among the gaits of that cost not; null when
+            # ties were not searched (--risk above K = 16)
+            "tie_break_proven": None if self.stats.get("tie_break_proven", True) is None
+            else bool(self.stats.get("tie_break_proven", True)),
         }
 
 

@@ -21,6 +21,19 @@ maximises cost - K·sqrt(V) - rate·D, starting at the best rate among the rate 
 circuits. (Before, the rates were compared with the intervals' bounds in cost units:
 wrong, unproven answers.) Random with std and durations, K = 16 seed 0: 16.7 s, 10
 interval solves.
+
+Ties: circuits whose values are within ``TIE_TOL`` (``host.gaits.result``) of the best
+are ranked like the enumeration's (fewer transitions, then the canonical order), so the
+search collects them (``_best_with_ties``): every circuit it finds at or above the best
+less that tolerance is excluded from the interval solves after it, which then look only
+for another one that good, with no tolerance of their own. On random [-10, 10] with std
+(K = 16 seeds 0-2) that took the same 5/3/3 interval solves as before, in 13.4-14.2 s
+in all against 12.3-12.6 s (two runs each). With --per-second the rate's ties are a
+search of their own after the best rate (``_ties``). More than MAX_TIES ties, or the
+time running out, leaves their order unproven (``tie_break_proven`` false). Above
+TIES_MAX_K they are not searched (``tie_break_proven`` None): the proof that nothing
+else comes that close doubled the time at K = 32. Degenerate rewards tie (means all 0,
+equal stds); learned ones hardly ever.
 """
 
 from __future__ import annotations
@@ -40,6 +53,11 @@ if TYPE_CHECKING:
 
 TOL = 1e-7
 MAX_SOLVES = 200
+MAX_TIES = 32  # ties collected per rank before the order is left unproven
+# the exact tie search up to this K; above it proving that no other circuit comes
+# within TIE_TOL of the best doubled the time (K = 32 seed 1: 16.0 -> 32.1 s, the same
+# 3 interval solves), so ties are not searched there (tie_break_proven: None)
+TIES_MAX_K = 16
 PRUNE = True  # off: no heuristic start, every interval solved in full (the bench's baseline)
 
 
@@ -51,10 +69,17 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
     deadline = t0 + (time_limit if time_limit is not None else 1e9)
     found: list[tuple[int, ...]] = []
     optimal, gap, solves = True, 0.0, 0
-    for _ in range(n):
+    search_ties = problem.k <= TIES_MAX_K
+    order_proven: bool | None = True if search_ties else None
+    order_limit = False
+    while len(found) < n:
         progress(f"mean - {problem.objective.risk:g}·std: gait {len(found) + 1} of {n}")
-        best = _best_rate if problem.objective.per_second else _best
-        cyc, ok, g, used = best(problem, found, deadline)
+        if problem.objective.per_second or not search_ties:
+            best = _best_rate if problem.objective.per_second else _best
+            cyc, ok, g, used = best(problem, found, deadline)
+            ties, complete = [], True
+        else:
+            cyc, ties, ok, g, complete, used = _best_with_ties(problem, found, deadline)
         solves += used
         if cyc is None:
             break
@@ -62,7 +87,17 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
         if not ok:
             optimal, gap = False, g
             break
-    stats = {"solves": solves, "cuts": 0, "seconds": time.perf_counter() - t0}
+        if problem.objective.per_second and search_ties:  # the rate's: a search apart
+            ties, complete, used = _ties(problem, found, cyc, deadline, progress)
+            solves += used
+        found += ties
+        if not complete:
+            order_proven = False
+            order_limit = time.perf_counter() > deadline
+            break
+    stats = {"solves": solves, "cuts": 0, "seconds": time.perf_counter() - t0,
+             "tie_break_proven": order_proven, "tie_break_limit": order_limit,
+             "ties_found": len(found)}
     found.sort(key=lambda c: -true_value(problem, c))
     return MilpOutcome(found, optimal, gap if not optimal else 0.0, not found, stats)
 
@@ -124,22 +159,30 @@ def _vmax(problem: Problem) -> float:
     return vmax
 
 
-def _best(problem: Problem, exclude: list, deadline: float, lam: float = 0.0):
+def _best(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
+          floor: float | None = None):
     """(cycle, proven, gap, solves) of max cost - K·sqrt(V) - lam·D over circuits not
-    excluded (lam: --per-second's Dinkelbach, ``_best_rate``)."""
+    excluded (lam: --per-second's Dinkelbach, ``_best_rate``). With ``floor``: only
+    circuits of value >= floor count, pruned with no tolerance (the tie search); none
+    there gives (None, proven, 0, solves)."""
     vmax = _vmax(problem)
     best, best_val, solves = None, -math.inf, 0
-    if PRUNE:
+    tol = TOL if floor is None else 0.0
+    if floor is not None:
+        best_val = floor
+    elif PRUNE:
         best, best_val = _heuristic_start(problem, exclude, vmax, deadline, lam)
     heap = [(-math.inf, 0.0, vmax)]  # (-upper bound, lo, hi)
     while heap and solves < MAX_SOLVES:
         neg_ub, lo, hi = heapq.heappop(heap)
-        if -neg_ub <= best_val + TOL * max(1.0, abs(best_val)):
+        if -neg_ub <= best_val + tol * max(1.0, abs(best_val)) and \
+                (floor is None or -neg_ub < best_val or best is not None):
             break
         if time.perf_counter() > deadline:
             heapq.heappush(heap, (neg_ub, lo, hi))
             break
-        cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline, best_val, lam)
+        cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline, best_val, lam,
+                                  tol, strict=floor is not None and best is None)
         solves += 1
         if cyc is None and ub > -math.inf:  # the time ran out inside: still open
             heapq.heappush(heap, (neg_ub, lo, hi))
@@ -147,22 +190,106 @@ def _best(problem: Problem, exclude: list, deadline: float, lam: float = 0.0):
         if cyc is None:
             continue
         val = _value(problem, cyc, lam)
-        if val > best_val:
+        if val > best_val or (best is None and val >= best_val):
             best, best_val = cyc, val
-        if ub > best_val + TOL * max(1.0, abs(best_val)):
+        if ub > best_val + tol * max(1.0, abs(best_val)):
             v = _variance(problem, cyc)
             cut = v if lo + 1e-9 < v < hi - 1e-9 else (lo + hi) / 2
             if hi - lo > 1e-9:
                 heapq.heappush(heap, (-ub, lo, cut))
                 heapq.heappush(heap, (-ub, cut, hi))
-    if best is None:
-        return None, True, 0.0, solves
     open_ub = max((-h[0] for h in heap), default=-math.inf)
-    if open_ub <= best_val + TOL * max(1.0, abs(best_val)):
+    if best is None:
+        if floor is not None and open_ub >= floor:  # the time ran out, or MAX_SOLVES
+            return None, False, None, solves
+        return None, True, 0.0, solves
+    if open_ub <= best_val + tol * max(1.0, abs(best_val)):
         return best, True, 0.0, solves
     if not math.isfinite(open_ub):  # an interval was never solved: no bound on it
         return best, False, None, solves
     return best, False, abs(open_ub - best_val) / max(abs(open_ub), 1e-9), solves
+
+
+def _best_with_ties(problem: Problem, exclude: list, deadline: float):
+    """``_best`` (no rate) and, in the same search, the circuits that tie with the best
+    (within TIE_TOL): (best, ties, proven, gap, complete, solves). Every circuit found at
+    or above the best's value less TIE_TOL (the level) is excluded from the interval
+    solves after it, which then only look for another one above the level; so an
+    interval is done when nothing else there reaches the level. ``complete``: no other
+    tie exists (False when MAX_TIES were collected: the search then goes on for a
+    better circuit only, at the best's value plus TOL, as ``_best`` does)."""
+    from host.gaits.result import TIE_TOL
+    from host.gaits.result import ties as tied
+
+    vmax = _vmax(problem)
+    excl = list(exclude)
+    best, best_val = _heuristic_start(problem, exclude, vmax, deadline) if PRUNE else \
+        (None, -math.inf)
+    found_ties: list[tuple[int, ...]] = []
+    if best is not None:
+        excl.append(best)
+    solves = 0
+
+    def collecting() -> bool:
+        return len(found_ties) < MAX_TIES
+
+    def level() -> float:
+        if best is None:
+            return -math.inf
+        if collecting():
+            return best_val - TIE_TOL * max(1.0, abs(best_val))
+        return best_val + TOL * max(1.0, abs(best_val))
+
+    heap = [(-math.inf, 0.0, vmax)]  # (-upper bound, lo, hi)
+    while heap and solves < MAX_SOLVES:
+        neg_ub, lo, hi = heapq.heappop(heap)
+        if -neg_ub < level() or (not collecting() and -neg_ub <= level()):
+            heapq.heappush(heap, (neg_ub, lo, hi))
+            break
+        if time.perf_counter() > deadline:
+            heapq.heappush(heap, (neg_ub, lo, hi))
+            break
+        cyc, ub = _solve_interval(problem, excl, lo, hi, deadline, level(), strict=True)
+        solves += 1
+        if cyc is None and ub > -math.inf:  # the time ran out inside: still open
+            heapq.heappush(heap, (neg_ub, lo, hi))
+            break
+        if cyc is None:
+            continue
+        val = _value(problem, cyc)
+        taken = True  # excluded from here on (never excluded before): the best or a tie
+        if best is None or (val > best_val and not tied(val, best_val)):
+            found_ties = [t for t in ([best] if best is not None else []) + found_ties
+                          if tied(_value(problem, t), val)]
+            best, best_val = cyc, val
+        elif tied(val, best_val):
+            if val > best_val:  # the best stays the highest of the tied values
+                found_ties.append(best)
+                best, best_val = cyc, val
+            else:
+                found_ties.append(cyc)
+        else:
+            taken = False  # the chord overestimated it: below the level
+        if taken:
+            excl.append(cyc)
+        if ub >= level():
+            v = _variance(problem, cyc)
+            cut = v if lo + 1e-9 < v < hi - 1e-9 else (lo + hi) / 2
+            if hi - lo > 1e-9:
+                heapq.heappush(heap, (-ub, lo, cut))
+                heapq.heappush(heap, (-ub, cut, hi))
+            elif taken:
+                heapq.heappush(heap, (-ub, lo, hi))  # more may lie there
+    open_ub = max((-h[0] for h in heap), default=-math.inf)
+    if best is None:
+        return None, [], True, 0.0, True, solves
+    complete = collecting() and open_ub < level()
+    if open_ub <= best_val + TOL * max(1.0, abs(best_val)):
+        return best, found_ties, True, 0.0, complete, solves
+    if not math.isfinite(open_ub):  # an interval was never solved: no bound on it
+        return best, found_ties, False, None, False, solves
+    gap = abs(open_ub - best_val) / max(abs(open_ub), 1e-9)
+    return best, found_ties, False, gap, False, solves
 
 
 def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: float,
@@ -195,12 +322,14 @@ def _variance(problem: Problem, cyc: tuple[int, ...]) -> float:
 
 
 def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadline: float,
-                    best_val: float = -math.inf, lam: float = 0.0):
+                    best_val: float = -math.inf, lam: float = 0.0, tol: float = TOL,
+                    strict: bool = False):
     """Max cost - K·chord(V) with lo <= V <= hi: (cycle, its bound), (None, -inf) when no
     circuit there can matter, or (None, inf) when the time ran out before that was known.
     With a best circuit so far (``best_val``) only a circuit whose chord value beats it
-    by more than the tolerance matters: one level at that value (the arcs fixed that
-    such a circuit cannot use), and none found prunes the interval."""
+    by more than ``tol`` (relative) matters: one level at that value (the arcs fixed that
+    such a circuit cannot use), and none found prunes the interval. ``strict``: a chord
+    value equal to ``best_val`` matters too (the tie search's floor)."""
     from host.gaits.milp import CycleModel
     from host.gaits.narrowing import floor_solve
 
@@ -214,8 +343,8 @@ def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadl
     intercept = math.sqrt(lo) - slope * lo
     c = m.objective(m.arc_value(lam) - r * slope * va)
     m.separate_lp(c, deadline)
-    if PRUNE and math.isfinite(best_val):
-        floor = best_val + TOL * max(1.0, abs(best_val)) + r * intercept
+    if (PRUNE or strict) and math.isfinite(best_val):
+        floor = best_val + (0.0 if strict else tol * max(1.0, abs(best_val))) + r * intercept
         res, cycles = floor_solve(m, c, deadline, floor)
     else:
         res, cycles = m.solve_mip(c, deadline)
@@ -227,3 +356,35 @@ def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadl
     if res.status != 0 and res.mip_dual_bound is not None:
         bound = -res.mip_dual_bound - r * intercept
     return cycles[0], bound
+
+
+def _ties(problem: Problem, found: list, best: tuple[int, ...], deadline: float,
+          progress: Progress):
+    """The circuits not in ``found`` whose value (or rate, --per-second) is within TIE_TOL
+    of the proven best's: (ties, complete, solves); complete is False when MAX_TIES were
+    collected or the time ran out before the search proved there are no more. Rates: the
+    circuits of cost - K·sqrt(V) - rate·D >= -TIE_TOL·max(1, |rate|)·D_max, D_max the
+    longest cycle time any circuit can have, so no tie is missed."""
+    from host.gaits.milp import true_value
+    from host.gaits.result import TIE_TOL
+
+    lam = 0.0
+    value = _value(problem, best)
+    floor = value - TIE_TOL * max(1.0, abs(value))
+    if problem.objective.per_second:
+        lam = value = true_value(problem, best)
+        k = problem.k
+        d_max = float(np.sort(problem.dur[~np.eye(k, dtype=bool)])[::-1][:k].sum())
+        floor = -TIE_TOL * max(1.0, abs(lam)) * d_max
+    ties: list[tuple[int, ...]] = []
+    solves = 0
+    while True:
+        if len(ties) >= MAX_TIES:
+            return ties, False, solves
+        progress(f"mean - {problem.objective.risk:g}·std: ties at {value:.6g} "
+                 f"({len(ties)} found)")
+        cyc, ok, _, used = _best(problem, [*found, *ties], deadline, lam, floor=floor)
+        solves += used
+        if cyc is None:
+            return ties, ok, solves
+        ties.append(cyc)

@@ -14,6 +14,8 @@ from host.errors import UsageError
 from host.gaits import optimize
 from host.gaits.circuits import arcs_of, circuits
 from host.gaits.se2 import compose
+from host.rewards import Rewards
+from host.states import all_states
 from host.synthetic import paper_rewards, random_rewards
 
 
@@ -133,15 +135,38 @@ def test_risk_milp_agrees_with_enumeration(seed: int, m: int, risk: float,
     assert [round(g.cost, 7) for g in res.ranked] == [round(g.cost, 7) for g in e.ranked]
 
 
+@pytest.mark.parametrize("m, kw", [(2, {"risk": 1.0, "top": 3}), (3, {"risk": 1.0, "top": 2}),
+                                   (3, {"risk": 0.5, "max_std": 1.6, "top": 2}),
+                                   (2, {"risk": 1.0, "per_second": True, "top": 2})])
+def test_risk_ties_are_ranked_like_the_enumeration(m: int, kw: dict) -> None:
+    """All means 0, every std 0.5: mean - K·std depends only on the length, so circuits
+    of one length tie. The MILP collects the ties (in the interval search; --per-second in
+    a search of its own) and ranks them like the enumeration: fewer transitions, then the
+    canonical order. It once returned a later tie and claimed the order proven."""
+    k = 2**m
+    off = 1.0 - np.eye(k)
+    r = Rewards(m, 2, all_states(m, 2), {a: np.zeros((k, k)) for a in ("Tx", "Ty", "Ttheta")},
+                std={a: 0.5 * off for a in ("Tx", "Ty", "Ttheta")},
+                n=np.full((k, k), 5) * off.astype(int), duration_s=np.ones((k, k)))
+    e = optimize(r, "translate+x", method="enumerate", **kw)
+    res = optimize(r, "translate+x", method="milp", **kw)
+    assert res.optimal and res.stats["tie_break_proven"]
+    assert [g.states for g in res.ranked] == [g.states for g in e.ranked]
+    assert np.allclose([g.cost for g in res.ranked], [g.cost for g in e.ranked])
+
+
 def test_risk_time_limit_is_unproven_with_the_best_so_far() -> None:
     """K = 32, --risk 1, stopped after 2 s: the intervals still open make it unproven (an
     interval whose solve ran out is not dropped as if it held nothing), and the answer is
-    the best circuit so far (the heuristic's, at least)."""
+    the best circuit so far (the heuristic's, at least). Above K = 16 exact ties are not
+    searched, and the answer says so (tie_break_proven null, and a line of reasoning)."""
     r = random_rewards(5, 2, seed=0, with_std=True)
     res = optimize(r, "translate+x", risk=1.0, top=1, method="milp", time_limit=2.0)
     assert not res.optimal
     assert len(res.best.states) >= 2
     assert res.gap is None or 0 < res.gap < 1
+    assert res.to_json()["tie_break_proven"] is None
+    assert any("ties are not searched" in line for line in res.reasoning)
 
 
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
