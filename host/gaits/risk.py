@@ -178,14 +178,10 @@ def _best(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
         if -neg_ub <= best_val + tol * max(1.0, abs(best_val)) and \
                 (floor is None or -neg_ub < best_val or best is not None):
             break
-        if time.perf_counter() > deadline:
-            heapq.heappush(heap, (neg_ub, lo, hi))
-            break
-        cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline, best_val, lam,
-                                  tol, strict=floor is not None and best is None)
-        solves += 1
-        if cyc is None and ub > -math.inf:  # the time ran out inside: still open
-            heapq.heappush(heap, (neg_ub, lo, hi))
+        cyc, ub, state = _solve_popped(problem, exclude, heap, (neg_ub, lo, hi), deadline,
+                                       best_val, lam, tol, floor is not None and best is None)
+        solves += state != "late"
+        if state != "ok":
             break
         if cyc is None:
             continue
@@ -246,13 +242,10 @@ def _best_with_ties(problem: Problem, exclude: list, deadline: float):
         if -neg_ub < level() or (not collecting() and -neg_ub <= level()):
             heapq.heappush(heap, (neg_ub, lo, hi))
             break
-        if time.perf_counter() > deadline:
-            heapq.heappush(heap, (neg_ub, lo, hi))
-            break
-        cyc, ub = _solve_interval(problem, excl, lo, hi, deadline, level(), strict=True)
-        solves += 1
-        if cyc is None and ub > -math.inf:  # the time ran out inside: still open
-            heapq.heappush(heap, (neg_ub, lo, hi))
+        cyc, ub, state = _solve_popped(problem, excl, heap, (neg_ub, lo, hi), deadline,
+                                       level(), strict=True)
+        solves += state != "late"
+        if state != "ok":
             break
         if cyc is None:
             continue
@@ -319,6 +312,22 @@ def _allowed(problem: Problem, cycles: list, exclude: list, vmax: float) -> list
 
 def _variance(problem: Problem, cyc: tuple[int, ...]) -> float:
     return problem.sums(arcs_of(cyc))[1]
+
+
+def _solve_popped(problem: Problem, exclude: list, heap: list, entry: tuple, deadline: float,
+                  best_val: float, lam: float = 0.0, tol: float = TOL, strict: bool = False):
+    """``_solve_interval`` on an interval popped from the heap: (cycle or None, bound,
+    state). State "late": the deadline had passed, no solve; "open": the time ran out
+    inside the solve. Both put the interval back on the heap, still open; "ok" otherwise."""
+    _, lo, hi = entry
+    if time.perf_counter() > deadline:
+        heapq.heappush(heap, entry)
+        return None, math.inf, "late"
+    cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline, best_val, lam, tol, strict)
+    if cyc is None and ub > -math.inf:
+        heapq.heappush(heap, entry)
+        return None, ub, "open"
+    return cyc, ub, "ok"
 
 
 def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadline: float,
