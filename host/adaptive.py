@@ -3,7 +3,8 @@
 The policy behind ``manduca learn --adaptive``. The learner owns the robot; this
 object only decides which transition to run next and when to stop::
 
-    policy = AdaptivePolicy(states, tasks=("translate+x", "rotate+"), confidence=0.95)
+    policy = AdaptivePolicy(states, tasks=("translate+x", "rotate+"), confidence=0.95,
+                            max_trials=240)    # manduca learn's: 20·K·(K-1)
     while not policy.done():
         i, j = policy.next_transition(current_state)   # starts at the robot's state
         dx, dy, dtheta = run_and_measure(i, j)          # one trial (robot frame, weighted)
@@ -41,7 +42,10 @@ How it decides:
    -> i -> j) when that gains more per move.
 5. Stop when every task's confidence reaches ``confidence`` (never before the Euler
    round is complete), or at ``max_trials``. The posterior is analysed every
-   ``replan`` trials (4), so a stop can come up to 3 trials after it was earned.
+   ``replan`` trials (4), so a stop can come up to 3 trials after it was earned. Give
+   ``max_trials`` (None: no cap): where two gaits tie exactly (all means 0, say), no
+   number of trials reaches the confidence, and the loop above would not end (measured:
+   means 0, sigma 3, K = 4, confidence 0.27 after 5000 trials).
 
 Measured limits (bench: Table I I-shape, sigma = 3 per axis, 400 seeds, 3000-trial cap;
 ``make bench``, module ``bench_adaptive``). The only close call is S_I1 (cost 15) against
