@@ -176,8 +176,11 @@ def fix_arcs(model: CycleModel, x: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 def _heuristic_incumbent(model: CycleModel, res, deadline: float,
                          cost_of: Callable[[tuple[int, ...]], float]):
-    """A heuristic circuit that satisfies the model (no-goods and rows included) as an
-    unproven answer in ``res`` (status 1, the gap to ``model.upper``), or None."""
+    """A heuristic circuit that satisfies the model (no-goods and rows included) as the
+    answer in ``res``, or None: unproven (status 1, the gap to ``model.upper``) unless it
+    reaches ``model.upper``, the narrowing's bound on every circuit, which proves it
+    (status 0; K = 64 with x = 1 on every arc: HiGHS found no circuit of the LP bound's
+    cost 64 in 120 s, the heuristic one at once)."""
     p = model.p
     hc, _, pool = best_circuit(p.T, p.task.a, p.task.b, deadline=deadline)
     for cyc in [hc, *pool]:
@@ -185,8 +188,10 @@ def _heuristic_incumbent(model: CycleModel, res, deadline: float,
         if allows(model, v):
             cost = cost_of(cyc)
             up = model.upper
-            res.x, res.status, res.fun = v, 1, -cost
-            res.mip_gap = None if up is None else abs(up - cost) / max(abs(up), 1e-9)
+            proven = up is not None and cost >= up - 1e-9 * max(1.0, abs(up))
+            res.x, res.status, res.fun = v, 0 if proven else 1, -cost
+            res.mip_gap = 0.0 if proven else \
+                None if up is None else abs(up - cost) / max(abs(up), 1e-9)
             return res, [cyc]
     return None
 

@@ -128,8 +128,9 @@ def test_a_circuits_variables_satisfy_the_model(order: list[int], length: int) -
 
 def test_the_heuristic_incumbent_respects_the_models_rows() -> None:
     """After a time limit the heuristic's circuit is the unproven answer, with the gap to
-    the narrowing's bound; forbidden by a row (a no-good, as for --top N) it is not used
-    (here it was the only circuit of its cost the heuristic met: no answer)."""
+    the narrowing's bound, or the proven one when it reaches that bound; forbidden by a
+    row (a no-good, as for --top N) it is not used (here it was the only circuit of its
+    cost the heuristic met: no answer)."""
     from host.gaits.heuristic import best_circuit
 
     model, c = _model(5, 0)
@@ -147,6 +148,9 @@ def test_the_heuristic_incumbent_respects_the_models_rows() -> None:
     assert out is not None and out[1] == [hc] and out[0].status == 1
     assert _satisfies(model, out[0].x) and -out[0].fun == cost
     assert out[0].mip_gap == pytest.approx(3 / (cost + 3))
+    model.upper = cost  # the circuit reaches the narrowing's bound: that proves it
+    out = incumbent()
+    assert out is not None and out[0].status == 0 and out[0].mip_gap == 0.0
     model.no_good(hc)
     assert incumbent() is None
 
