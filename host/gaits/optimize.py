@@ -201,7 +201,7 @@ def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> 
     if res.stats.get("tie_break_limit"):
         lines.append("The cost is proven optimal, but the time limit ran out in the tie-break: "
                      "among the gaits of that cost, the canonical order is not proven.")
-    elif "tie_break_proven" in res.stats and res.stats["tie_break_proven"] is None:
+    elif res.stats.get("tie_break_proven", True) is None:
         lines.append("With --risk above K = 16 exact ties are not searched (learned stds "
                      "hardly ever tie): the canonical order among gaits of exactly this "
                      "value is not proven.")

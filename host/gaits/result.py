@@ -68,6 +68,7 @@ class OptimizeResult:
         return bool(self.best.states)
 
     def to_json(self) -> dict[str, Any]:
+        proven = self.stats.get("tie_break_proven", True)
         return {
             "task": self.task,
             "circuits": self.circuits,
@@ -82,8 +83,7 @@ class OptimizeResult:
             # collects, or the time limit came after the cost was proven: the cost is
             # proven, the canonical order among the gaits of that cost not; null when
             # ties were not searched (--risk above K = 16)
-            "tie_break_proven": None if self.stats.get("tie_break_proven", True) is None
-            else bool(self.stats.get("tie_break_proven", True)),
+            "tie_break_proven": None if proven is None else bool(proven),
         }
 
 

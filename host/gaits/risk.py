@@ -24,12 +24,12 @@ interval solves.
 
 Ties: circuits whose values are within ``TIE_TOL`` (``host.gaits.result``) of the best
 are ranked like the enumeration's (fewer transitions, then the canonical order), so the
-search collects them (``_best_with_ties``): every circuit it finds at or above the best
+search collects them (``_search``): every circuit it finds at or above the best
 less that tolerance is excluded from the interval solves after it, which then look only
 for another one that good, with no tolerance of their own. On random [-10, 10] with std
 (K = 16 seeds 0-2) that took the same 5/3/3 interval solves as before, in 13.4-14.2 s
 in all against 12.3-12.6 s (two runs each). With --per-second the rate's ties are a
-search of their own after the best rate (``_ties``). More than MAX_TIES ties, or the
+search of their own after the best rate (``_rate_ties``). More than MAX_TIES ties, or the
 time running out, leaves their order unproven (``tie_break_proven`` false). Above
 TIES_MAX_K they are not searched (``tie_break_proven`` None): the proof that nothing
 else comes that close doubled the time at K = 32. Degenerate rewards tie (means all 0,
@@ -79,7 +79,7 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
             cyc, ok, g, used = best(problem, found, deadline)
             ties, complete = [], True
         else:
-            cyc, ties, ok, g, complete, used = _best_with_ties(problem, found, deadline)
+            cyc, ties, ok, g, complete, used = _search(problem, found, deadline)
         solves += used
         if cyc is None:
             break
@@ -88,7 +88,9 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
             optimal, gap = False, g
             break
         if problem.objective.per_second and search_ties:  # the rate's: a search apart
-            ties, complete, used = _ties(problem, found, cyc, deadline, progress)
+            progress(f"mean - {problem.objective.risk:g}·std per second: ties with gait "
+                     f"{len(found)}")
+            ties, complete, used = _rate_ties(problem, found, deadline)
             solves += used
         found += ties
         if not complete:
@@ -159,81 +161,54 @@ def _vmax(problem: Problem) -> float:
     return vmax
 
 
-def _best(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
-          floor: float | None = None):
+def _best(problem: Problem, exclude: list, deadline: float, lam: float = 0.0):
     """(cycle, proven, gap, solves) of max cost - K·sqrt(V) - lam·D over circuits not
-    excluded (lam: --per-second's Dinkelbach, ``_best_rate``). With ``floor``: only
-    circuits of value >= floor count, pruned with no tolerance (the tie search); none
-    there gives (None, proven, 0, solves)."""
-    vmax = _vmax(problem)
-    best, best_val, solves = None, -math.inf, 0
-    tol = TOL if floor is None else 0.0
-    if floor is not None:
-        best_val = floor
-    elif PRUNE:
-        best, best_val = _heuristic_start(problem, exclude, vmax, deadline, lam)
-    heap = [(-math.inf, 0.0, vmax)]  # (-upper bound, lo, hi)
-    while heap and solves < MAX_SOLVES:
-        neg_ub, lo, hi = heapq.heappop(heap)
-        if -neg_ub <= best_val + tol * max(1.0, abs(best_val)) and \
-                (floor is None or -neg_ub < best_val or best is not None):
-            break
-        cyc, ub, state = _solve_popped(problem, exclude, heap, (neg_ub, lo, hi), deadline,
-                                       best_val, lam, tol, floor is not None and best is None)
-        solves += state != "late"
-        if state != "ok":
-            break
-        if cyc is None:
-            continue
-        val = _value(problem, cyc, lam)
-        if val > best_val or (best is None and val >= best_val):
-            best, best_val = cyc, val
-        if ub > best_val + tol * max(1.0, abs(best_val)):
-            v = _variance(problem, cyc)
-            cut = v if lo + 1e-9 < v < hi - 1e-9 else (lo + hi) / 2
-            if hi - lo > 1e-9:
-                heapq.heappush(heap, (-ub, lo, cut))
-                heapq.heappush(heap, (-ub, cut, hi))
-    open_ub = max((-h[0] for h in heap), default=-math.inf)
-    if best is None:
-        if floor is not None and open_ub >= floor:  # the time ran out, or MAX_SOLVES
-            return None, False, None, solves
-        return None, True, 0.0, solves
-    if open_ub <= best_val + tol * max(1.0, abs(best_val)):
-        return best, True, 0.0, solves
-    if not math.isfinite(open_ub):  # an interval was never solved: no bound on it
-        return best, False, None, solves
-    return best, False, abs(open_ub - best_val) / max(abs(open_ub), 1e-9), solves
+    excluded (lam: --per-second's Dinkelbach, ``_best_rate``)."""
+    best, _, proven, gap, _, solves = _search(problem, exclude, deadline, lam, collect=False)
+    return best, proven, gap, solves
 
 
-def _best_with_ties(problem: Problem, exclude: list, deadline: float):
-    """``_best`` (no rate) and, in the same search, the circuits that tie with the best
-    (within TIE_TOL): (best, ties, proven, gap, complete, solves). Every circuit found at
-    or above the best's value less TIE_TOL (the level) is excluded from the interval
-    solves after it, which then only look for another one above the level; so an
-    interval is done when nothing else there reaches the level. ``complete``: no other
-    tie exists (False when MAX_TIES were collected: the search then goes on for a
-    better circuit only, at the best's value plus TOL, as ``_best`` does)."""
-    from host.gaits.result import TIE_TOL
-    from host.gaits.result import ties as tied
+def _search(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
+            collect: bool = True, tie_tol: float | None = None,
+            start: tuple[int, ...] | None = None):
+    """The interval branch and bound: (best, ties, proven, gap, complete, solves).
+
+    Without ``collect`` it looks only for a circuit that beats the best so far by more
+    than TOL (``_best``). With it, it also collects the circuits that tie with the best
+    (values within TIE_TOL as ``host.gaits.result.ties`` has it, or within ``tie_tol``):
+    every circuit found at or above the best's value less that tolerance (the level) is
+    excluded from the interval solves after it, which then only look for another one
+    above the level; so an interval is done when nothing else there reaches the level.
+    ``complete``: no other tie exists (False when MAX_TIES were collected: the search then
+    goes on for a better circuit only, at the best's value plus TOL). ``start``: a known
+    circuit as the first best, instead of the heuristic's."""
+    from host.gaits.result import TIE_TOL, ties
+
+    def tied(a: float, b: float) -> bool:
+        return ties(a, b) if tie_tol is None else abs(a - b) <= tie_tol
 
     vmax = _vmax(problem)
     excl = list(exclude)
-    best, best_val = _heuristic_start(problem, exclude, vmax, deadline) if PRUNE else \
-        (None, -math.inf)
+    if start is not None:
+        best, best_val = start, _value(problem, start, lam)
+    elif PRUNE:
+        best, best_val = _heuristic_start(problem, exclude, vmax, deadline, lam)
+    else:
+        best, best_val = None, -math.inf
     found_ties: list[tuple[int, ...]] = []
-    if best is not None:
+    if collect and best is not None:
         excl.append(best)
     solves = 0
 
     def collecting() -> bool:
-        return len(found_ties) < MAX_TIES
+        return collect and len(found_ties) < MAX_TIES
 
     def level() -> float:
         if best is None:
             return -math.inf
         if collecting():
-            return best_val - TIE_TOL * max(1.0, abs(best_val))
+            return best_val - (TIE_TOL * max(1.0, abs(best_val)) if tie_tol is None
+                               else tie_tol)
         return best_val + TOL * max(1.0, abs(best_val))
 
     heap = [(-math.inf, 0.0, vmax)]  # (-upper bound, lo, hi)
@@ -243,17 +218,20 @@ def _best_with_ties(problem: Problem, exclude: list, deadline: float):
             heapq.heappush(heap, (neg_ub, lo, hi))
             break
         cyc, ub, state = _solve_popped(problem, excl, heap, (neg_ub, lo, hi), deadline,
-                                       level(), strict=True)
+                                       level() if collect else best_val, lam, strict=collect)
         solves += state != "late"
         if state != "ok":
             break
         if cyc is None:
             continue
-        val = _value(problem, cyc)
-        taken = True  # excluded from here on (never excluded before): the best or a tie
-        if best is None or (val > best_val and not tied(val, best_val)):
+        val = _value(problem, cyc, lam)
+        taken = collect  # excluded from here on (never excluded before): the best or a tie
+        if not collect:
+            if val > best_val:
+                best, best_val = cyc, val
+        elif best is None or (val > best_val and not tied(val, best_val)):
             found_ties = [t for t in ([best] if best is not None else []) + found_ties
-                          if tied(_value(problem, t), val)]
+                          if tied(_value(problem, t, lam), val)]
             best, best_val = cyc, val
         elif tied(val, best_val):
             if val > best_val:  # the best stays the highest of the tied values
@@ -265,7 +243,7 @@ def _best_with_ties(problem: Problem, exclude: list, deadline: float):
             taken = False  # the chord overestimated it: below the level
         if taken:
             excl.append(cyc)
-        if ub >= level():
+        if ub >= level() if collect else ub > level():
             v = _variance(problem, cyc)
             cut = v if lo + 1e-9 < v < hi - 1e-9 else (lo + hi) / 2
             if hi - lo > 1e-9:
@@ -315,7 +293,7 @@ def _variance(problem: Problem, cyc: tuple[int, ...]) -> float:
 
 
 def _solve_popped(problem: Problem, exclude: list, heap: list, entry: tuple, deadline: float,
-                  best_val: float, lam: float = 0.0, tol: float = TOL, strict: bool = False):
+                  best_val: float, lam: float = 0.0, strict: bool = False):
     """``_solve_interval`` on an interval popped from the heap: (cycle or None, bound,
     state). State "late": the deadline had passed, no solve; "open": the time ran out
     inside the solve. Both put the interval back on the heap, still open; "ok" otherwise."""
@@ -323,7 +301,7 @@ def _solve_popped(problem: Problem, exclude: list, heap: list, entry: tuple, dea
     if time.perf_counter() > deadline:
         heapq.heappush(heap, entry)
         return None, math.inf, "late"
-    cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline, best_val, lam, tol, strict)
+    cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline, best_val, lam, strict)
     if cyc is None and ub > -math.inf:
         heapq.heappush(heap, entry)
         return None, ub, "open"
@@ -331,12 +309,11 @@ def _solve_popped(problem: Problem, exclude: list, heap: list, entry: tuple, dea
 
 
 def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadline: float,
-                    best_val: float = -math.inf, lam: float = 0.0, tol: float = TOL,
-                    strict: bool = False):
+                    best_val: float = -math.inf, lam: float = 0.0, strict: bool = False):
     """Max cost - K·chord(V) with lo <= V <= hi: (cycle, its bound), (None, -inf) when no
     circuit there can matter, or (None, inf) when the time ran out before that was known.
     With a best circuit so far (``best_val``) only a circuit whose chord value beats it
-    by more than ``tol`` (relative) matters: one level at that value (the arcs fixed that
+    by more than TOL (relative) matters: one level at that value (the arcs fixed that
     such a circuit cannot use), and none found prunes the interval. ``strict``: a chord
     value equal to ``best_val`` matters too (the tie search's floor)."""
     from host.gaits.milp import CycleModel
@@ -353,7 +330,7 @@ def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadl
     c = m.objective(m.arc_value(lam) - r * slope * va)
     m.separate_lp(c, deadline)
     if (PRUNE or strict) and math.isfinite(best_val):
-        floor = best_val + (0.0 if strict else tol * max(1.0, abs(best_val))) + r * intercept
+        floor = best_val + (0.0 if strict else TOL * max(1.0, abs(best_val))) + r * intercept
         res, cycles = floor_solve(m, c, deadline, floor)
     else:
         res, cycles = m.solve_mip(c, deadline)
@@ -367,33 +344,21 @@ def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadl
     return cycles[0], bound
 
 
-def _ties(problem: Problem, found: list, best: tuple[int, ...], deadline: float,
-          progress: Progress):
-    """The circuits not in ``found`` whose value (or rate, --per-second) is within TIE_TOL
-    of the proven best's: (ties, complete, solves); complete is False when MAX_TIES were
-    collected or the time ran out before the search proved there are no more. Rates: the
-    circuits of cost - K·sqrt(V) - rate·D >= -TIE_TOL·max(1, |rate|)·D_max, D_max the
-    longest cycle time any circuit can have, so no tie is missed."""
+def _rate_ties(problem: Problem, found: list, deadline: float):
+    """--per-second: the circuits not in ``found`` whose rate ties with the proven best
+    rate's circuit ``found[-1]``: (ties, complete, solves). One ``_search`` at that
+    rate lam, from that circuit: cost - K·sqrt(V) - lam·D is 0 there, and a rate within
+    TIE_TOL of lam makes it at least -TIE_TOL·max(1, |lam|)·D_max, D_max the longest cycle
+    time any circuit can have, so no tie is missed."""
+    from host.gaits.circuits import canonical
     from host.gaits.milp import true_value
     from host.gaits.result import TIE_TOL
 
-    lam = 0.0
-    value = _value(problem, best)
-    floor = value - TIE_TOL * max(1.0, abs(value))
-    if problem.objective.per_second:
-        lam = value = true_value(problem, best)
-        k = problem.k
-        d_max = float(np.sort(problem.dur[~np.eye(k, dtype=bool)])[::-1][:k].sum())
-        floor = -TIE_TOL * max(1.0, abs(lam)) * d_max
-    ties: list[tuple[int, ...]] = []
-    solves = 0
-    while True:
-        if len(ties) >= MAX_TIES:
-            return ties, False, solves
-        progress(f"mean - {problem.objective.risk:g}·std: ties at {value:.6g} "
-                 f"({len(ties)} found)")
-        cyc, ok, _, used = _best(problem, [*found, *ties], deadline, lam, floor=floor)
-        solves += used
-        if cyc is None:
-            return ties, ok, solves
-        ties.append(cyc)
+    best = found[-1]
+    lam = true_value(problem, best)
+    k = problem.k
+    d_max = float(np.sort(problem.dur[~np.eye(k, dtype=bool)])[::-1][:k].sum())
+    top, ties, _, _, complete, solves = _search(
+        problem, found[:-1], deadline, lam, True, TIE_TOL * max(1.0, abs(lam)) * d_max, best)
+    return [c for c in [top, *ties] if c is not None and canonical(c) != canonical(best)], \
+        complete, solves
