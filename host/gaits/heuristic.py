@@ -34,6 +34,10 @@ from host.gaits.circuits import canonical
 
 IMPROVE_TOL = 1e-9
 SHORT3_MAX_K = 64  # the rate start scores every 3-state circuit up to this K
+# best_move scores every move in one cost evaluation up to circuits of this length;
+# longer ones block by block (measured: K = 16 0.31-0.52 -> 0.22-0.29 s per search,
+# K = 32 0.7-1.0 -> 0.6 s; at K = 64 the concatenation made it 3 -> 4-5 s)
+CONCAT_MAX_N = 40
 
 
 def circuit_cost(T: np.ndarray, a: np.ndarray, b: np.ndarray, cycle) -> float:  # noqa: N803
@@ -73,77 +77,91 @@ class _Search:
         """Every move of the neighbourhood as (gain array, builder): builder(index) is
         the circuit after the move with that index into the gain array."""
         base = float(self.cost(J))
-        for move in (self._insert, self._remove, self._replace, self._oropt, self._two_opt):
-            yield from move(c, J, base)
+        for dJ, build in self._deltas(c):
+            yield self.cost(J.reshape((len(J),) + (1,) * (dJ.ndim - 1)) + dJ) - base, build
 
     def best_move(self, c: np.ndarray, J: np.ndarray):  # noqa: N803
-        best_gain, best = IMPROVE_TOL, None
-        for gain, build in self.moves(c, J):
-            idx = np.unravel_index(int(np.argmax(gain)), gain.shape)
-            if gain[idx] > best_gain:
-                best_gain, best = float(gain[idx]), (build, idx)
-        return best_gain, None if best is None else best[0](best[1])
+        """The move of largest gain (above IMPROVE_TOL; the first of equal gains, in the
+        order of ``moves``) and the circuit after it, or (IMPROVE_TOL, None). Every
+        move's change of J is scored in one evaluation of the cost: at K = 16 the
+        search spends most of its time in numpy's per-call overhead, not in the
+        arithmetic."""
+        if len(c) > CONCAT_MAX_N:  # large arrays: one block at a time stays in cache
+            best_gain, best = IMPROVE_TOL, None
+            for gain, build in self.moves(c, J):
+                idx = np.unravel_index(int(np.argmax(gain)), gain.shape)
+                if gain[idx] > best_gain:
+                    best_gain, best = float(gain[idx]), (build, idx)
+            return best_gain, None if best is None else best[0](best[1])
+        blocks = list(self._deltas(c))
+        if not blocks:  # two states and nothing outside: no move
+            return IMPROVE_TOL, None
+        axes = len(J)
+        flat = np.concatenate([dJ.reshape(axes, -1) for dJ, _ in blocks], axis=1)
+        gain = self.cost(J[:, None] + flat) - float(self.cost(J))
+        m = int(np.argmax(gain))
+        best_gain = float(gain[m])
+        if not best_gain > IMPROVE_TOL:
+            return IMPROVE_TOL, None
+        for dJ, build in blocks:
+            size = dJ[0].size
+            if m < size:
+                return best_gain, build(np.unravel_index(m, dJ.shape[1:]))
+            m -= size
+        raise AssertionError("unreachable: m indexes the concatenation")
 
-    def _gain(self, dJ: np.ndarray, J: np.ndarray, base: float) -> np.ndarray:  # noqa: N803
-        return self.cost(J.reshape((len(J),) + (1,) * (dJ.ndim - 1)) + dJ) - base
-
-    def _insert(self, c, J, base):  # noqa: N803
+    def _deltas(self, c: np.ndarray):
+        """(dJ, builder) per kind of move: dJ (axes, ...) is the change of J for every
+        candidate, in the order insert, remove, replace, Or-opt, 2-opt."""
         T = self.T
+        n = len(c)
+        pos = np.arange(n)
+        pv, nx = c[(pos - 1) % n], c[(pos + 1) % n]
         out = self.outside(c)
-        if not len(out):
-            return
-        nx = np.roll(c, -1)
-        dJ = (T[:, c[:, None], out[None, :]] + T[:, out[None, :], nx[:, None]]
-              - T[:, c, nx][:, :, None])
-        yield self._gain(dJ, J, base), lambda idx: np.insert(c, idx[0] + 1, out[idx[1]])
+        here = T[:, c, nx]  # each state's arc to its successor
+        if len(out):  # insert out[q] after c[p]
+            dJ = T[:, c[:, None], out[None, :]] + T[:, out[None, :], nx[:, None]] - \
+                here[:, :, None]
+            yield dJ, lambda idx: np.insert(c, idx[0] + 1, out[idx[1]])
+        into = T[:, pv, c]  # each state's arc from its predecessor
+        if n > 2:
+            yield T[:, pv, nx] - into - here, lambda idx: np.delete(c, idx[0])
+        if len(out):  # replace c[p] by out[q]
+            dJ = (T[:, pv[:, None], out[None, :]] + T[:, out[None, :], nx[:, None]]
+                  - (into + here)[:, :, None])
 
-    def _remove(self, c, J, base):  # noqa: N803
-        if len(c) <= 2:
-            return
-        T = self.T
-        pv, nx = np.roll(c, 1), np.roll(c, -1)
-        dJ = T[:, pv, nx] - T[:, pv, c] - T[:, c, nx]
-        yield self._gain(dJ, J, base), lambda idx: np.delete(c, idx[0])
+            def build(idx):
+                new = c.copy()
+                new[idx[0]] = out[idx[1]]
+                return new
 
-    def _replace(self, c, J, base):  # noqa: N803
-        T = self.T
-        out = self.outside(c)
-        if not len(out):
-            return
-        pv, nx = np.roll(c, 1), np.roll(c, -1)
-        dJ = (T[:, pv[:, None], out[None, :]] + T[:, out[None, :], nx[:, None]]
-              - (T[:, pv, c] + T[:, c, nx])[:, :, None])
+            yield dJ, build
+        yield from self._oropt(c)
+        yield from self._two_opt(c)
 
-        def build(idx):
-            new = c.copy()
-            new[idx[0]] = out[idx[1]]
-            return new
-
-        yield self._gain(dJ, J, base), build
-
-    def _oropt(self, c, J, base):  # noqa: N803
+    def _oropt(self, c):
         n = len(c)
         T = self.T
+        d = np.concatenate([c, c, c])
+        i = np.arange(n) + n  # run d[i .. i+s-1], rest of the circuit d[i+s .. i+n-1]
+        pv = d[i - 1]
         for s in (1, 2, 3):
             if n < s + 2:
                 break
-            d = np.concatenate([c, c, c])
-            i = np.arange(n) + n  # run d[i .. i+s-1], rest of the circuit d[i+s .. i+n-1]
             first, last = d[i], d[i + s - 1]
-            pv, nx = d[i - 1], d[i + s]
+            nx = d[i + s]
             # insert between rest positions q, q+1 (q = i+s .. i+n-2), i.e. not at the gap
             q = i[:, None] + s + np.arange(n - s - 1)[None, :]
             u, w = d[q], d[q + 1]
             close = T[:, pv, nx] - T[:, pv, first] - T[:, last, nx]
             keep = close[:, :, None] - T[:, u, w]
-            dJ = keep + T[:, u, first[:, None]] + T[:, last[:, None], w]
-            yield self._gain(dJ, J, base), self._or_builder(d, i, n, s, False)
+            yield (keep + T[:, u, first[:, None]] + T[:, last[:, None], w],
+                   self._or_builder(d, i, n, s, False))
             if s > 1:  # the run reversed: its inner arcs flip
                 fwd = sum(T[:, d[i + t], d[i + t + 1]] for t in range(s - 1))
                 bwd = sum(T[:, d[i + t + 1], d[i + t]] for t in range(s - 1))
-                dJ = (keep + T[:, u, last[:, None]] + T[:, first[:, None], w]
-                      + (bwd - fwd)[:, :, None])
-                yield self._gain(dJ, J, base), self._or_builder(d, i, n, s, True)
+                yield (keep + T[:, u, last[:, None]] + T[:, first[:, None], w]
+                       + (bwd - fwd)[:, :, None], self._or_builder(d, i, n, s, True))
 
     @staticmethod
     def _or_builder(d, i, n, s, rev):
@@ -155,7 +173,7 @@ class _Search:
             return np.concatenate([rest[:cut], run[::-1] if rev else run, rest[cut:]])
         return build
 
-    def _two_opt(self, c, J, base):  # noqa: N803
+    def _two_opt(self, c):
         n = len(c)
         if n < 3:
             return
@@ -174,7 +192,7 @@ class _Search:
             seq = d[ii - 1: ii - 1 + n]  # starts at d[i-1], the run is seq[1 .. jj-ii+1]
             return np.concatenate([seq[:1], seq[1: jj - ii + 2][::-1], seq[jj - ii + 2:]])
 
-        yield self._gain(new - old, J, base), build
+        yield new - old, build
 
     def local_search(self, c: np.ndarray, max_moves: int,
                      deadline: float | None = None) -> np.ndarray:
@@ -242,21 +260,30 @@ def _patch(w: np.ndarray, succ: np.ndarray) -> np.ndarray:
     return cycles[0]
 
 
-def _assignment_starts(T: np.ndarray, a: np.ndarray, b: np.ndarray, grid: int):  # noqa: N803
+def _assignment_starts(T: np.ndarray, a: np.ndarray, b: np.ndarray, grid: int,  # noqa: N803
+                       deadline: float | None = None):
     """Circuits from max-weight cycle covers of linear weights a·T - (lam*b)·T, lam on a
-    grid in [-1, 1] per penalised axis (|J_L| = max over |lam| <= 1 of lam·J_L)."""
+    grid in [-1, 1] per penalised axis (|J_L| = max over |lam| <= 1 of lam·J_L). Equal
+    weight matrices are patched once (an axis of zeros makes its multipliers alike);
+    past ``deadline`` no more than the first."""
     from scipy.optimize import linear_sum_assignment
 
     pen = [n for n in range(len(b)) if b[n] > 0]
     lams = np.linspace(-1.0, 1.0, grid)
-    out = []
+    out: list[np.ndarray] = []
+    done: set[bytes] = set()
     for combo in np.array(np.meshgrid(*([lams] * len(pen)))).reshape(len(pen), -1).T \
             if pen else [np.zeros(0)]:
+        if out and deadline is not None and time.perf_counter() > deadline:
+            break
         coef = a.copy()
         for n, lam in zip(pen, combo, strict=True):
             coef[n] -= lam * b[n]
         w = np.tensordot(coef, T, 1)
         np.fill_diagonal(w, 0.0)  # a self-loop leaves the state out
+        if w.tobytes() in done:
+            continue
+        done.add(w.tobytes())
         _, succ = linear_sum_assignment(w, maximize=True)
         c = _patch(w, succ)
         if len(c) >= 2:
@@ -273,7 +300,9 @@ def best_circuit(T: np.ndarray, a, b, seed: int = 0, rounds: int = 40,  # noqa: 
     ``T``: (3, K, K) rewards (diagonal ignored). Starts: the best circuit patched from
     max-weight cycle covers of the linearised costs (``grid`` multipliers per penalised
     axis), then ``starts - 1`` random permutations; each start gets ``rounds`` kicks.
-    Past ``deadline`` (``time.perf_counter``) no more kicks or starts."""
+    Past ``deadline`` (``time.perf_counter``) no more moves, kicks or starts: the
+    patched cycle covers are the answer then (K = 64 with x = 1 on every arc, the 25
+    starts' local searches alone took 10 s)."""
     T = np.asarray(T, dtype=float)
     k = T.shape[1]
     if k < 2:
@@ -297,9 +326,12 @@ def best_circuit(T: np.ndarray, a, b, seed: int = 0, rounds: int = 40,  # noqa: 
             pool.add(canonical(c))
         return v
 
-    cands = [s.local_search(c, max_moves) for c in _assignment_starts(T, a, b, grid)]
+    covers = _assignment_starts(T, a, b, grid, deadline)
+    cands = list(covers)  # searched best first (under a deadline, those are searched),
+    for n in sorted(range(len(covers)), key=lambda n: -circuit_cost(T, a, b, covers[n])):
+        cands[n] = s.local_search(covers[n], max_moves, deadline)  # kept in grid order
     if not cands:  # every cycle cover was all self-loops
-        cands = [s.local_search(rng.permutation(k), max_moves)]
+        cands = [s.local_search(rng.permutation(k), max_moves, deadline)]
     for c in cands:
         seen(c)
     cands.sort(key=lambda c: -circuit_cost(T, a, b, c))

@@ -167,6 +167,7 @@ from host.gaits.result import TIE_TOL, ties
 
 EPS = 1e-6
 MAX_LP_ROUNDS = 60
+SEPARATION_SHARE = 0.5  # of the time left, at most, for the root LP's cutting planes
 MAX_TIES = 32
 RATIO_START_S = 0.25  # --per-second: the heuristic start's time is this + K / 64 s
 TIE_SLACK = 1e-6  # --per-second: a circuit of N - rate·D >= -TIE_SLACK ties at that rate
@@ -399,18 +400,27 @@ class CycleModel:
         return Bounds(lo, hi)
 
     # ----------------------------------------------------------------- solving
-    def solve_lp(self, c: np.ndarray):
+    def solve_lp(self, c: np.ndarray, deadline: float | None = None):
         self.lp_solves += 1
+        opts: dict = {"presolve": True}
+        if deadline is not None:
+            opts["time_limit"] = max(deadline - time.perf_counter(), 0.01)
         return milp(c, integrality=np.zeros(self.nv), bounds=self.bounds(),
-                    constraints=self.constraints(), options={"presolve": True})
+                    constraints=self.constraints(), options=opts)
 
     def separate_lp(self, c: np.ndarray, deadline: float) -> float | None:
-        """Cutting-plane loop on the LP relaxation; returns the final LP bound."""
+        """Cutting-plane loop on the LP relaxation; returns the final LP bound. It stops
+        at SEPARATION_SHARE of the time left to ``deadline``: the solves after it need
+        the rest (K = 64 with x = 1 on every arc: 40 rounds, 1,400 cuts, 31 s)."""
         bound = None
+        now = time.perf_counter()
+        stop = now + SEPARATION_SHARE * max(deadline - now, 0.0)
         for _ in range(MAX_LP_ROUNDS):
-            if time.perf_counter() > deadline:
+            if time.perf_counter() > stop:
                 break
-            res = self.solve_lp(c)
+            res = self.solve_lp(c, stop)
+            if res.status == 1:  # the LP itself reached the time limit
+                break
             if res.x is None:
                 return None
             bound = -res.fun

@@ -8,12 +8,15 @@ from __future__ import annotations
 import time
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from host.gaits import TASKS
+from host.gaits import TASKS, heuristic
 from host.gaits.circuits import canonical, circuits
 from host.gaits.heuristic import (
+    IMPROVE_TOL,
+    _assignment_starts,
     _Search,
     best_circuit,
     best_ratio_circuits,
@@ -54,6 +57,30 @@ def test_every_move_is_scored_exactly_and_keeps_a_circuit(inst) -> None:
             assert abs(circuit_cost(T, a, b, new) - base - gain[idx]) < 1e-9
 
 
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(instances(kmax=12), st.booleans())
+def test_best_move_is_the_first_largest_gain_of_the_neighbourhood(inst, blocks) -> None:
+    """best_move (one cost evaluation over all moves, or block by block for long
+    circuits) picks the move ``moves`` ranks first: the largest gain, the first of
+    equal ones, nothing below IMPROVE_TOL."""
+    T, a, b, rng = inst
+    k = T.shape[1]
+    s = _Search(T, a, b)
+    c = rng.permutation(k)[: int(rng.integers(2, k + 1))]
+    J = s.sums(c)
+    best, first = IMPROVE_TOL, None
+    for gain, build in s.moves(c, J):
+        idx = np.unravel_index(int(np.argmax(gain)), gain.shape)
+        if gain[idx] > best:
+            best, first = float(gain[idx]), build(idx)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(heuristic, "CONCAT_MAX_N", 0 if blocks else 10**6)
+        got, new = s.best_move(c, J)
+    assert got == best
+    assert (new is None) == (first is None)
+    assert new is None or np.array_equal(new, first)
+
+
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(instances(kmax=7))
 def test_answer_is_a_valid_circuit_no_better_than_the_optimum(inst) -> None:
@@ -78,6 +105,26 @@ def test_same_input_same_answer_and_a_deadline_stops_it() -> None:
     assert best_circuit(T, t.a, t.b) == first
     quick, cost, _ = best_circuit(T, t.a, t.b, deadline=0.0)  # cycle-cover starts only
     assert len(set(quick)) == len(quick) >= 2 and cost <= first[1] + 1e-9
+
+
+def test_cycle_cover_starts_are_patched_once_per_weight_matrix_and_stop_at_a_deadline(
+) -> None:
+    """Tx = 1 on every arc, Ty = Ttheta = 0: the 25 multiplier pairs give one weight
+    matrix, so one start (it took 25 patchings, 6 s, at K = 64); with random rewards
+    the 25 differ, and past the deadline only the first is built."""
+    k = 12
+    t = TASKS["translate+x"]
+    a, b = np.array(t.a, dtype=float), np.array(t.b, dtype=float)
+    flat = np.zeros((3, k, k))
+    flat[0] = 1 - np.eye(k)
+    (only,) = _assignment_starts(flat, a, b, 5)
+    assert sorted(only.tolist()) == list(range(k))  # all of them, one circuit
+    rng = np.random.default_rng(1)
+    T = rng.integers(-10, 11, size=(3, k, k)).astype(float) * (1 - np.eye(k))
+    assert len(_assignment_starts(T, a, b, 5)) > 1
+    assert len(_assignment_starts(T, a, b, 5, deadline=0.0)) == 1
+    _, cost, _ = best_circuit(flat, a, b, deadline=0.0)
+    assert cost == k  # the patched cover, no move needed
 
 
 

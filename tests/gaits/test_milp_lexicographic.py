@@ -11,6 +11,7 @@ from hypothesis import strategies as st
 
 from host.gaits import TASKS, milp, optimize
 from host.gaits import heuristic as heur
+from host.gaits.circuits import circuits
 from host.gaits.objective import Objective, build_problem
 from host.gaits.tasks import parse_weights
 from host.rewards import Rewards
@@ -96,8 +97,8 @@ def test_time_limit_reports_the_incumbent_and_not_optimal() -> None:
     assert res.gap is None or res.gap >= 0.0
 
 
-# hypothesis found these (K = 8, translate-y): the best cost is 0, and the heuristic
-# brings 36 circuits of cost 0
+# hypothesis found these (K = 8, translate-y): the best cost is 0, 270 circuits have it,
+# and the heuristic (of then) brought 36 of them
 POOL_36 = {
     "Tx": "0 -2 1 1 1 0 -1 0; -3 0 -1 0 -1 0 -3 0; 0 0 0 2 0 0 0 2; -1 2 -3 0 1 -3 2 -3;"
           "3 0 -2 3 0 -3 -2 -2; 1 1 3 -3 3 0 -3 -2; -2 3 2 -1 -2 -1 0 2; -2 -2 0 2 2 -3 -2 0",
@@ -108,17 +109,34 @@ POOL_36 = {
 }
 
 
-def test_a_heuristic_pool_of_many_cost_zero_ties_is_still_proven() -> None:
-    """Where the best cost is 0, as standing still's, the heuristic brings dozens of
+def test_a_heuristic_pool_of_many_cost_zero_ties_is_still_proven(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where the best cost is 0, as standing still's, the heuristic can bring dozens of
     ties. The proof caps the ties its own solves meet, not those (it once returned
-    optimal false here, and only one of --top 2)."""
+    optimal false here, and only one of --top 2). The heuristic's pool is topped up
+    to 40 of the 270 circuits of cost 0 (the enumeration's), whatever its search."""
     T = {a: np.array([[float(v) for v in row.split()] for row in m.split(";")])
          for a, m in POOL_36.items()}
     r = Rewards(3, 2, all_states(3, 2), T)
     t = TASKS["translate-y"]
-    pool = heur.best_circuit(np.stack([T[a] for a in ("Tx", "Ty", "Ttheta")]), t.a, t.b)[2]
-    assert len(pool) > milp.MAX_TIES  # the case this test is about
+    T3 = np.stack([T[a] for a in ("Tx", "Ty", "Ttheta")])
+    tied = [c for c in circuits(8).cycles if len(c) > 1
+            and heur.circuit_cost(T3, np.array(t.a, float), np.array(t.b, float),
+                                  np.array(c)) == 0.0]
+    real = heur.best_circuit
+    sizes = []
+
+    def topped_up(*args, **kw):
+        best, cost, pool = real(*args, **kw)
+        pool = sorted(set(pool) | set(tied[: max(0, 40 - len(pool))]),
+                      key=lambda c: (len(c), c)) if cost == 0.0 else pool
+        sizes.append(len(pool))
+        return pool[0] if cost == 0.0 else best, cost, pool
+
+    monkeypatch.setattr(heur, "best_circuit", topped_up)
     agree(r, 2, task="translate-y")
+    assert sizes and min(sizes) > milp.MAX_TIES  # the case this test is about
+    monkeypatch.undo()
     zero = {a: np.zeros((16, 16)) for a in ("Tx", "Ty", "Ttheta")}  # every circuit costs 0
     res = optimize(Rewards(4, 2, all_states(4, 2), zero), "translate+x", top=2,
                    method="milp")

@@ -6,6 +6,7 @@ included; then the real thing at K = 32 and 64, checked against the LP bound."""
 from __future__ import annotations
 
 import math
+import time
 
 import numpy as np
 import pytest
@@ -103,6 +104,18 @@ def _model(m: int, seed: int) -> tuple[milp.CycleModel, np.ndarray]:
     r = random_rewards(m, 2, seed=seed)
     model = milp.CycleModel(build_problem(r, Objective(get_task("translate+x"))), mtz=True)
     return model, model.objective(model.arc_value())
+
+
+def test_the_lp_separation_leaves_the_solves_after_it_their_time() -> None:
+    """The root LP's cutting planes stop at SEPARATION_SHARE of the time left (K = 64
+    with x = 1 on every arc they took all of --time-limit 30, and the answer came 12 s
+    late): with no time left no LP is solved; with time, cuts are found."""
+    model, c = _model(5, 0)
+    assert model.separate_lp(c, time.perf_counter() - 1.0) is None
+    assert model.lp_solves == 0 and not model.cuts
+    bound = model.separate_lp(c, time.perf_counter() + 600.0)
+    assert bound is not None and model.lp_solves > 1 and model.cuts
+    assert 0 < milp.SEPARATION_SHARE < 1
 
 
 def _satisfies(model: milp.CycleModel, v: np.ndarray) -> bool:
