@@ -41,8 +41,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="print JSON instead of tables: per task the ranked gaits, method, "
                    "optimal, gap and tie_break_proven (false when more circuits tie at the "
                    "proven cost than the MILP's tie search collects, or when --time-limit "
-                   "ran out after the cost was proven; null with --risk above K = 16, where "
-                   "exact ties are not searched)")
+                   "ran out after the cost was proven; null where ties were not searched: "
+                   "the cost not proven (optimal false), or --risk above K = 16)")
     p.add_argument("--method", default="auto", choices=METHODS,
                    help="auto (enumerate up to K = 8, else MILP), enumerate, milp")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",

@@ -52,7 +52,9 @@ of that cost, so phase two (the tie-break) keeps them.
 A time limit: the narrowed solves stop at 80 % of it (at most 2 s early); when they have
 no circuit by then (K = 64 seed 3: refuting the second level takes 15-25 s), the
 heuristic's circuit (``host.gaits.heuristic``), checked against every row of the model,
-is the unproven answer, with its gap to the level still open.
+is the unproven answer, with its gap to the level still open. When they have an
+unproven circuit by then, the heuristic's replaces it if it costs more (K = 32 seed 4 at
+--time-limit 2: 284 -> 296, the optimum); the plain solve's bound is then HiGHS's.
 
 Measured on the shared 2-core machine; HiGHS's branch and bound is chaotic at these K, so
 single seeds move 2-5x with small changes, and the sums are what decided.
@@ -140,9 +142,16 @@ def narrowed_solve(model: CycleModel, c: np.ndarray, deadline: float,
         restore()
         model.narrowing = "none"
         out = model.solve_mip(c, deadline)
-    elif out[0].x is None and out[0].status != 2:  # the time ran out before any circuit
+        if out[0].x is not None and out[0].status != 0 and model.upper is None:
+            bound = getattr(out[0], "mip_dual_bound", None)  # the plain solve's: global
+            model.upper = -bound if bound is not None and math.isfinite(bound) else None
+    if out[0].x is None and out[0].status != 2:  # the time ran out before any circuit
         restore()
         out = _heuristic_incumbent(model, out[0], deadline, cost_of) or out
+    elif out[0].x is not None and out[0].status != 0:  # the time ran out: unproven
+        restore()  # (no phase two follows) a heuristic circuit may be better
+        mine = max((cost_of(cy) for cy in out[1]), default=-math.inf)
+        out = _heuristic_incumbent(model, out[0], deadline, cost_of, above=mine) or out
     return out[0], out[1], restore
 
 
@@ -175,18 +184,23 @@ def fix_arcs(model: CycleModel, x: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 
 def _heuristic_incumbent(model: CycleModel, res, deadline: float,
-                         cost_of: Callable[[tuple[int, ...]], float]):
-    """A heuristic circuit that satisfies the model (no-goods and rows included) as the
-    answer in ``res``, or None: unproven (status 1, the gap to ``model.upper``) unless it
-    reaches ``model.upper``, the narrowing's bound on every circuit, which proves it
-    (status 0; K = 64 with x = 1 on every arc: HiGHS found no circuit of the LP bound's
-    cost 64 in 120 s, the heuristic one at once)."""
+                         cost_of: Callable[[tuple[int, ...]], float],
+                         above: float = -math.inf):
+    """A heuristic circuit that satisfies the model (no-goods and rows included) and
+    costs more than ``above`` (the solver's unproven circuit, if any) as the answer in
+    ``res``, or None: unproven (status 1, the gap to ``model.upper``) unless it reaches
+    ``model.upper``, the narrowing's bound on every circuit, which proves it (status 0;
+    K = 64 with x = 1 on every arc: HiGHS found no circuit of the LP bound's cost 64 in
+    120 s, the heuristic one at once). K = 32 seed 4 at --time-limit 2: HiGHS's circuit
+    of cost 284, the heuristic's 296 (the optimum is 296)."""
     p = model.p
     hc, _, pool = best_circuit(p.T, p.task.a, p.task.b, deadline=deadline)
     for cyc in [hc, *pool]:
         v = solution_of(model, cyc)
         if allows(model, v):
             cost = cost_of(cyc)
+            if cost <= above + 1e-9 * max(1.0, abs(above)):
+                return None
             up = model.upper
             proven = up is not None and cost >= up - 1e-9 * max(1.0, abs(up))
             res.x, res.status, res.fun = v, 0 if proven else 1, -cost

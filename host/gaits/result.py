@@ -68,7 +68,8 @@ class OptimizeResult:
         return bool(self.best.states)
 
     def to_json(self) -> dict[str, Any]:
-        proven = self.stats.get("tie_break_proven", True)
+        # the cost itself not proven (a time limit): its ties were not searched
+        proven = self.stats.get("tie_break_proven", True) if self.optimal else None
         return {
             "task": self.task,
             "circuits": self.circuits,
@@ -82,7 +83,7 @@ class OptimizeResult:
             # false when more circuits tie at the proven cost than the MILP's tie search
             # collects, or the time limit came after the cost was proven: the cost is
             # proven, the canonical order among the gaits of that cost not; null when
-            # ties were not searched (--risk above K = 16)
+            # ties were not searched (optimal false, or --risk above K = 16)
             "tie_break_proven": None if proven is None else bool(proven),
         }
 

@@ -98,6 +98,7 @@ def test_a_time_limit_in_the_narrowing_is_not_optimal(m: int, seed: int) -> None
     assert res.stats["narrowing"] == ("hamiltonian" if m == 5 else "levels")
     assert len(res.best.states) >= 2 and res.gap is not None and 0 < res.gap < 0.1
     assert res.to_json()["gap"] == res.gap
+    assert res.to_json()["tie_break_proven"] is None  # the cost's ties were not searched
 
 
 def _model(m: int, seed: int) -> tuple[milp.CycleModel, np.ndarray]:
@@ -166,6 +167,38 @@ def test_the_heuristic_incumbent_respects_the_models_rows() -> None:
     assert out is not None and out[0].status == 0 and out[0].mip_gap == 0.0
     model.no_good(hc)
     assert incumbent() is None
+
+
+def test_an_unproven_circuit_at_the_time_limit_gives_way_to_a_better_heuristic_one(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """When the time runs out with the solver's circuit unproven, the heuristic's circuit
+    is the answer if it costs more (K = 32 seed 4, --time-limit 2: HiGHS had 284, the
+    heuristic 296), with its gap to the narrowing's bound; never one that costs less."""
+    from host.gaits.heuristic import best_circuit
+
+    model, c = _model(5, 4)
+    p = model.p
+    cost_of = lambda cy: milp.exact_value(p, cy)  # noqa: E731
+    hc, h_cost, _ = best_circuit(p.T, p.task.a, p.task.b)
+
+    def timed_out(weak):
+        def solve_mip(*_a, **_kw):
+            res = type("Res", (), {})()
+            res.x, res.status, res.fun = narrowing.solution_of(model, weak), 1, -cost_of(weak)
+            res.mip_gap, res.mip_dual_bound = 0.5, -10 * h_cost
+            return res, [weak]
+        return solve_mip
+
+    weak = milp.canonical(tuple(range(model.k)))  # 0 -> 1 -> ... -> 31: far worse
+    assert cost_of(weak) < h_cost
+    monkeypatch.setattr(model, "solve_mip", timed_out(weak))
+    res, cycles, _ = narrowing.narrowed_solve(model, c, time.perf_counter() + 60, cost_of)
+    assert cycles == [hc] and -res.fun == h_cost and res.status == 1
+    assert model.upper is not None and res.mip_gap == pytest.approx(
+        (model.upper - h_cost) / model.upper)
+    monkeypatch.setattr(model, "solve_mip", timed_out(hc))  # as good: the solver's stays
+    res, cycles, _ = narrowing.narrowed_solve(model, c, time.perf_counter() + 60, cost_of)
+    assert cycles == [hc] and res.mip_gap == 0.5
 
 
 # ----------------------------------------------------------------- non-integral costs
