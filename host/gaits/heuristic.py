@@ -326,10 +326,12 @@ def best_circuit(T: np.ndarray, a, b, seed: int = 0, rounds: int = 40,  # noqa: 
             pool.add(canonical(c))
         return v
 
+    # the best covers are searched first (under a deadline, only they may be searched);
+    # cands stays in grid order, which decides among equal costs below
     covers = _assignment_starts(T, a, b, grid, deadline)
-    cands = list(covers)  # searched best first (under a deadline, those are searched),
+    cands = list(covers)
     for n in sorted(range(len(covers)), key=lambda n: -circuit_cost(T, a, b, covers[n])):
-        cands[n] = s.local_search(covers[n], max_moves, deadline)  # kept in grid order
+        cands[n] = s.local_search(covers[n], max_moves, deadline)
     if not cands:  # every cycle cover was all self-loops
         cands = [s.local_search(rng.permutation(k), max_moves, deadline)]
     for c in cands:
