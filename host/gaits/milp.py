@@ -487,10 +487,13 @@ class CycleModel:
                            constraints=self.constraints(), options=opts)
             bound = getattr(res, "mip_dual_bound", None)  # nothing in this solve is better
             self.dual_bound = -bound if bound is not None and math.isfinite(bound) else None
-            if res.x is not None and cutoff is not None and -res.fun < cutoff:
+            if res.x is not None and cutoff is not None and \
+                    self.exact_objective(c, res.x) < cutoff:
                 # HiGHS prunes every node below the cutoff but may still report a worse
                 # circuit its heuristics found: nothing reaches the cutoff (proven when
-                # the search finished, else unknown)
+                # the search finished, else unknown). The value is the circuit's own:
+                # HiGHS's objective can sit up to its tolerance (1e-6) below it, and a
+                # tie at a floor 1e-6 below its cost was dropped for it
                 res.x = None
                 res.status = 2 if res.status == 0 else 1
             if res.x is None:
@@ -498,6 +501,16 @@ class CycleModel:
             cycles, added = self.separate_integer(res.x)
             if added == 0 or time.perf_counter() >= deadline:
                 return res, cycles
+
+    def exact_objective(self, c: np.ndarray, v: np.ndarray) -> float:
+        """The maximisation value of c at solution v with the arcs rounded and t = |J|
+        exactly (HiGHS may leave t a tolerance above |J|, and its objective with it)."""
+        w = np.array(v, dtype=float)
+        w[: self.na] = np.round(w[: self.na])
+        if self.nt:
+            J = self.p.T[self.pen][:, self.ai, self.aj] @ w[: self.na]
+            w[self.it: self.it + self.nt] = np.abs(J)
+        return -float(c @ w)
 
     def _integrality(self) -> np.ndarray:
         it = np.zeros(self.nv)

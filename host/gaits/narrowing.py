@@ -89,6 +89,7 @@ HAM_MARGIN = 1.0  # the split only when the other circuits' LP bound is this far
 # narrowed solves find none in time (a level's proof can take longer than the limit, and
 # an unproven answer with its gap beats no answer)
 RESERVE_SHARE, RESERVE_S = 0.2, 2.0
+FLOOR_MARGIN = 1e-4  # floor_solve's cutoff below its floor, relative to max(1, |floor|)
 
 
 def root_duals(model: CycleModel, c: np.ndarray,
@@ -142,14 +143,14 @@ def narrowed_solve(model: CycleModel, c: np.ndarray, deadline: float,
         restore()
         model.narrowing = "none"
         out = model.solve_mip(c, deadline)
-        if out[0].x is not None and out[0].status != 0 and model.upper is None:
-            bound = getattr(out[0], "mip_dual_bound", None)  # the plain solve's: global
-            model.upper = -bound if bound is not None and math.isfinite(bound) else None
     if out[0].x is None and out[0].status != 2:  # the time ran out before any circuit
         restore()
         out = _heuristic_incumbent(model, out[0], deadline, cost_of) or out
     elif out[0].x is not None and out[0].status != 0:  # the time ran out: unproven
         restore()  # (no phase two follows) a heuristic circuit may be better
+        if model.upper is None:  # the plain solve: HiGHS's bound holds for every circuit
+            bound = getattr(out[0], "mip_dual_bound", None)
+            model.upper = -bound if bound is not None and math.isfinite(bound) else None
         mine = max((cost_of(cy) for cy in out[1]), default=-math.inf)
         out = _heuristic_incumbent(model, out[0], deadline, cost_of, above=mine) or out
     return out[0], out[1], restore
@@ -166,7 +167,16 @@ def floor_solve(model: CycleModel, c: np.ndarray, deadline: float, floor: float)
             bound, x, red = duals
             fix_arcs(model, x, red[: model.na] > bound - floor + 1e-6 * max(1.0, abs(bound)))
             model.levels += 1
-        return model.solve_mip(c, deadline, floor, exact=True)
+        # HiGHS prunes a node whose bound is within its tolerance (1e-6) of the cutoff:
+        # a circuit at the floor itself (an exact tie, the floor 1e-6 below its cost)
+        # was lost. The cutoff goes FLOOR_MARGIN further down, and a circuit HiGHS
+        # returns below the floor (then its optimum) means that none reaches the floor
+        res, cycles = model.solve_mip(c, deadline, floor - FLOOR_MARGIN * max(1.0, abs(floor)),
+                                      exact=True)
+        if res.x is not None and model.exact_objective(c, res.x) < floor:
+            res.x, cycles = None, []
+            res.status = 2 if res.status == 0 else 1
+        return res, cycles
     finally:
         model.lb_fix, model.ub_fix = saved
 

@@ -10,7 +10,7 @@ import time
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from host.gaits import TASKS, milp, narrowing, optimize
@@ -222,6 +222,9 @@ def _halves(seed: int, m: int, lo: int) -> object:
 @given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([1, 3, 10]),
        st.booleans(), st.sampled_from([narrowing.REAL_GAPS, (0.05,), (0.2, 0.5, 1.0, 3.0)]),
        st.sampled_from(sorted(TASKS)))
+# hypothesis found it: with -y=1,x=-2 the second of --top 2 ties with a shorter circuit of
+# cost 1.0 exactly, which the tie search (floor 1e-6 below) lost to HiGHS's tolerance
+@example(seed=1000000, m=2, lo=3, halves=True, gaps=narrowing.REAL_GAPS, task="rotate+")
 def test_non_integral_levels_give_enumerations_answer(seed: int, m: int, lo: int,
                                                       halves: bool, gaps, task: str) -> None:
     """Uniform reals, or halves (ties everywhere: the tie search's level decides them);
