@@ -27,10 +27,13 @@ def test_retry_uses_the_same_seq_and_executes_once() -> None:
         tr = dev.set_state("10")
         assert tr.ok and tr.to_state == "10"
         assert fd.motion_commands == 1
-        assert fd.duplicates == 2
+        # two lost replies make two retries at least; a loaded machine can delay the
+        # third reply past the timeout and make one more (seen once in CI-like runs):
+        # every try is the same seq, and only the first one runs
         seqs = [s for n, s in fd.seqs if n == "SET_STATE"]
-        assert len(seqs) == 3 and len(set(seqs)) == 1
-        assert dev.link.counters["retries"] >= 2
+        assert fd.duplicates >= 2 and len(seqs) == fd.duplicates + 1
+        assert len(set(seqs)) == 1
+        assert dev.link.counters["retries"] >= fd.duplicates
 
 
 def test_a_silent_port_gives_one_clear_error_quickly() -> None:
