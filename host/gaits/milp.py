@@ -239,7 +239,8 @@ class CycleModel:
         self.probe_ties: list[tuple[int, ...]] = []  # ties phase two met (when unique)
         self.narrowing = "none"  # how the last phase one was narrowed (host.gaits.narrowing)
         self.levels = 0  # level solves of the narrowing by levels, in all
-        self.upper: float | None = None  # the narrowing's bound on the optimum's cost
+        # the narrowing's bound on the optimum's cost (after a timed-out plain solve, HiGHS's)
+        self.upper: float | None = None
         # non-integral costs, the tie search: the least cost a circuit must have
         self.floor: float | None = None
         # no circuit left (no-goods) costs more: the last proven one of --top N
