@@ -23,7 +23,7 @@ ARM_CC      := arm-none-eabi-gcc
 TEST_C_TARGETS :=
 BENCH_PREREQS  :=
 
-.PHONY: help venv sys-deps test test-c test-py lint demo bench proto firmware flash sim \
+.PHONY: help venv sys-deps test test-c test-py lint demo bench proto firmware flash sim host-native \
         qemu-smoke fuzz clean
 
 help:
@@ -34,6 +34,7 @@ help:
 	@echo "  make firmware    cross-build the STM32F411 image and check the size budget"
 	@echo "  make flash       flash the Nucleo-F411RE (PROBE=openocd|st-flash)"
 	@echo "  make sim         build the emulator's shared library"
+	@echo "  make host-native build the host's C gait search (make venv, test, demo, bench do it)"
 	@echo "  make qemu-smoke  boot the ARM image in QEMU and talk to it"
 	@echo "  make fuzz        libFuzzer on the C frame decoder (FUZZ_SECONDS=60)"
 	@echo "  make bench       speed and size figures next to what they compare with"
@@ -48,7 +49,7 @@ $(STAMP): pyproject.toml
 	$(PIP) install -q -e '.[dev]'
 	@touch $@
 
-venv: $(STAMP)
+venv: $(STAMP) host-native
 
 # ------------------------------------------------------------------ system packages
 # Installed with apt-get when missing and permitted (root or passwordless sudo,
@@ -77,6 +78,7 @@ sys-deps: $(SYS_STAMP)
 include protocol/rules.mk
 include firmware/rules.mk
 include hil_sim/rules.mk
+include host/rules.mk
 
 # ------------------------------------------------------------------ aggregates
 
@@ -91,17 +93,17 @@ test-c: $(TEST_C_TARGETS)
 
 # pytest workers (pytest-xdist): one per core, at most 4; PYTEST_JOBS=0 runs in one process
 PYTEST_JOBS ?= auto
-test-py: $(STAMP) sim
+test-py: $(STAMP) sim host-native
 	@rc=0; $(VENV)/bin/ruff check . || rc=1; \
 	$(VENV)/bin/pytest -q -n $(PYTEST_JOBS) --maxprocesses=4 --dist worksteal || rc=1; exit $$rc
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
 
-demo: $(STAMP) sim
+demo: $(STAMP) sim host-native
 	$(VENV)/bin/manduca demo
 
-bench: $(STAMP) $(SYS_STAMP) sim $(BENCH_PREREQS)
+bench: $(STAMP) $(SYS_STAMP) sim host-native $(BENCH_PREREQS)
 	$(PY) -m tests.bench
 
 clean:

@@ -22,6 +22,13 @@ optimum, then a kick (a random run reversed, a few states dropped or a double
 bridge) and local search again. Every circuit of the best cost seen is kept, and
 the first by the optimiser's tie-break (fewer states, then the canonical order) is
 the answer. The random generator is seeded: the same input gives the same circuit.
+
+This numpy search is the reference. The same search runs in C when
+``build/host/libmanduca_ils.so`` is built (``host.gaits.native``, ``make host-native``):
+the same moves in the same order, so the same local optima, 15-30x faster at K = 16-64
+for the same kicks, and it gets 25x more kicks at K = 16 (0.11 s against the numpy
+search's 0.2 s). K = 16 seeds 0-11 then reach the optimum on all 12, against 7; MILP
+K = 16 seeds 0-3 took 0.62/0.45/0.55/0.83 s, against 0.93/1.08/0.63/0.91 s.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import time
 
 import numpy as np
 
+from host.gaits import native
 from host.gaits.circuits import canonical
 
 IMPROVE_TOL = 1e-9
@@ -38,6 +46,14 @@ SHORT3_MAX_K = 64  # the rate start scores every 3-state circuit up to this K
 # longer ones block by block (measured: K = 16 0.31-0.52 -> 0.22-0.29 s per search,
 # K = 32 0.7-1.0 -> 0.6 s; at K = 64 the concatenation made it 3 -> 4-5 s)
 CONCAT_MAX_N = 40
+# the C search's effort (host.gaits.native, ``native_effort``). K = 16 seeds 0-11: the
+# optimum on 7 of 12 with 2 x 40 kicks (4 ms), 11 with 4 x 250 (29 ms), 12 with 4 x 1000
+# (0.11 s); the numpy search's 2 x 40 took 0.2 s. At K = 32 (seeds 0-7) 8 x 1000 kicks
+# (1 s) still miss the optimum by 1-8 on 6 of 8
+USE_NATIVE = True  # off: the numpy search everywhere (the bench's comparison)
+NATIVE_STARTS = 4
+NATIVE_ROUNDS = 1000
+NATIVE_MIN_ROUNDS = 40
 
 
 def circuit_cost(T: np.ndarray, a: np.ndarray, b: np.ndarray, cycle) -> float:  # noqa: N803
@@ -291,9 +307,18 @@ def _assignment_starts(T: np.ndarray, a: np.ndarray, b: np.ndarray, grid: int,  
     return out
 
 
-def best_circuit(T: np.ndarray, a, b, seed: int = 0, rounds: int = 40,  # noqa: N803
-                 starts: int = 2, grid: int = 5,
-                 deadline: float | None = None) -> tuple[tuple[int, ...], float, list]:
+def native_effort(k: int) -> tuple[int, int]:
+    """(starts, rounds) of the C search at K states: NATIVE_STARTS starts of
+    NATIVE_ROUNDS kicks at K <= 16, fewer kicks above (a kick's search grows about as
+    K²: 0.11 s in all at K = 16, 0.13 s at K = 32, 0.2 s at K = 64)."""
+    rounds = int(NATIVE_ROUNDS * min(1.0, (16 / k) ** 2))
+    return NATIVE_STARTS, max(NATIVE_MIN_ROUNDS, rounds)
+
+
+def best_circuit(T: np.ndarray, a, b, seed: int = 0, rounds: int | None = None,  # noqa: N803
+                 starts: int | None = None, grid: int = 5,
+                 deadline: float | None = None,
+                 use_native: bool | None = None) -> tuple[tuple[int, ...], float, list]:
     """A good circuit (canonical rotation), its cost a·J - b·|J|, and every other
     circuit of that cost the search came across (canonical, best first by the tie-break).
 
@@ -302,13 +327,31 @@ def best_circuit(T: np.ndarray, a, b, seed: int = 0, rounds: int = 40,  # noqa: 
     axis), then ``starts - 1`` random permutations; each start gets ``rounds`` kicks.
     Past ``deadline`` (``time.perf_counter``) no more moves, kicks or starts: the
     patched cycle covers are the answer then (K = 64 with x = 1 on every arc, the 25
-    starts' local searches alone took 10 s)."""
+    starts' local searches alone took 10 s).
+
+    The search runs in C (``host.gaits.native``) when its library is built
+    (``use_native`` None: then; True: it must be), with ``native_effort(K)`` unless
+    rounds and starts are given; else in numpy, 2 starts of 40 kicks by default. Same
+    moves, same local optima; the C kicks draw from another generator."""
     T = np.asarray(T, dtype=float)
     k = T.shape[1]
     if k < 2:
         raise ValueError("a circuit needs at least two states")
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
+    if use_native is None:
+        use_native = USE_NATIVE and native.available(k)
+    if use_native:
+        n_starts, n_rounds = native_effort(k)
+        covers = _assignment_starts(T, a, b, grid, deadline)
+        budget = None if deadline is None else deadline - time.perf_counter()
+        pool_c, best_v, _ = native.iterated_search(
+            T, a, b, covers, n_starts if starts is None else starts,
+            n_rounds if rounds is None else rounds, 8 * k, seed, budget)
+        ranked = sorted(pool_c, key=lambda c: (len(c), c))
+        return ranked[0], best_v, ranked
+    rounds = 40 if rounds is None else rounds
+    starts = 2 if starts is None else starts
     s = _Search(T, a, b)
     rng = np.random.default_rng(seed)
     max_moves = 8 * k

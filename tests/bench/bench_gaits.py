@@ -76,6 +76,46 @@ def _baseline(p, k: int) -> str:
             + (f" (best {bval:g})" if bval is not None else ""))
 
 
+def _heuristic_rows() -> list[tuple[str, str, str]]:
+    """The MILP's incumbent search in C (host.gaits.native) against its numpy reference
+    (the same moves; host.gaits.heuristic), each at its default effort; at K = 16 also
+    the whole MILP with each, since there the search is a share of the solve."""
+    from host.gaits import heuristic
+
+    rows = []
+    t = TASKS["translate+x"]
+    for m, seeds in ((4, (0, 1, 2, 3)), (5, (0,)), (6, (0,))):
+        for seed in seeds:
+            r = random_rewards(m, 2, seed=seed)
+            T = [r.T[n] for n in ("Tx", "Ty", "Ttheta")]
+            tc, (_, cc, _) = _timed(lambda T=T: heuristic.best_circuit(T, t.a, t.b,
+                                                                       use_native=True))
+            tn, (_, cn, _) = _timed(lambda T=T: heuristic.best_circuit(T, t.a, t.b,
+                                                                       use_native=False))
+            ts, _ = _timed(lambda T=T: heuristic.best_circuit(T, t.a, t.b, rounds=40,
+                                                              starts=2, use_native=True))
+            s, n = heuristic.native_effort(r.K)
+            rows.append((f"incumbent search K={r.K} seed {seed}",
+                         f"C, {s} x {n} kicks: {tc:.3f} s, cost {cc:g}; "
+                         f"C, 2 x 40 kicks: {ts:.3f} s",
+                         f"numpy, 2 x 40 kicks: {tn:.3f} s (x{tn / ts:.0f} the C time), "
+                         f"cost {cn:g}"))
+    for seed in (0, 1, 2, 3):
+        r = random_rewards(4, 2, seed=seed)
+        both = []
+        for use in (True, False):
+            heuristic.USE_NATIVE = use
+            try:
+                both.append(min(_timed(lambda r=r: optimize(r, "translate+x", top=1,
+                                                            method="milp"))[0]
+                                for _ in range(3)))
+            finally:
+                heuristic.USE_NATIVE = True
+        rows.append((f"MILP K=16 seed {seed}, incumbent search in C",
+                     f"{both[0]:.2f} s (min of 3)", f"numpy search: {both[1]:.2f} s"))
+    return rows
+
+
 def _milp_rows() -> list[tuple[str, str, str]]:
     """Issue #7's goal: K = 16 < 1 s, K = 32 < 5 s, K = 64 < 30 s, proven optimal, each
     next to the rooted-MTZ baseline measured in the same run. Seed 0 is the goal's
@@ -195,7 +235,7 @@ def _per_second_rows() -> list[tuple[str, str, str]]:
 
 
 def run() -> list[tuple[str, str, str]]:
-    return (_enumeration_rows() + _milp_rows() + _real_rows() + _risk_rows()
+    return (_enumeration_rows() + _heuristic_rows() + _milp_rows() + _real_rows() + _risk_rows()
             + _per_second_rows())
 
 

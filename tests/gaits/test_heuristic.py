@@ -82,11 +82,12 @@ def test_best_move_is_the_first_largest_gain_of_the_neighbourhood(inst, blocks) 
 
 
 @settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(instances(kmax=7))
-def test_answer_is_a_valid_circuit_no_better_than_the_optimum(inst) -> None:
+@given(instances(kmax=7), st.booleans())
+def test_answer_is_a_valid_circuit_no_better_than_the_optimum(inst, use_native) -> None:
+    """Both searches: the C one (host.gaits.native) and the numpy reference."""
     T, a, b, _ = inst
     k = T.shape[1]
-    best, cost, pool = best_circuit(T, a, b, rounds=5)
+    best, cost, pool = best_circuit(T, a, b, rounds=5, use_native=use_native)
     assert best == canonical(best) and len(best) >= 2 and len(set(best)) == len(best)
     assert all(0 <= s < k for s in best)
     assert abs(circuit_cost(T, a, b, best) - cost) < 1e-9
@@ -97,13 +98,15 @@ def test_answer_is_a_valid_circuit_no_better_than_the_optimum(inst) -> None:
     assert cost <= opt + 1e-9
 
 
-def test_same_input_same_answer_and_a_deadline_stops_it() -> None:
+@pytest.mark.parametrize("use_native", [True, False])
+def test_same_input_same_answer_and_a_deadline_stops_it(use_native: bool) -> None:
     rng = np.random.default_rng(3)
     T = rng.integers(-10, 11, size=(3, 16, 16)).astype(float) * (1 - np.eye(16))
     t = TASKS["translate+x"]
-    first = best_circuit(T, t.a, t.b)
-    assert best_circuit(T, t.a, t.b) == first
-    quick, cost, _ = best_circuit(T, t.a, t.b, deadline=0.0)  # cycle-cover starts only
+    first = best_circuit(T, t.a, t.b, use_native=use_native)
+    assert best_circuit(T, t.a, t.b, use_native=use_native) == first
+    quick, cost, _ = best_circuit(T, t.a, t.b, deadline=0.0,  # cycle-cover starts only
+                                  use_native=use_native)
     assert len(set(quick)) == len(quick) >= 2 and cost <= first[1] + 1e-9
 
 
@@ -123,8 +126,9 @@ def test_cycle_cover_starts_are_patched_once_per_weight_matrix_and_stop_at_a_dea
     T = rng.integers(-10, 11, size=(3, k, k)).astype(float) * (1 - np.eye(k))
     assert len(_assignment_starts(T, a, b, 5)) > 1
     assert len(_assignment_starts(T, a, b, 5, deadline=0.0)) == 1
-    _, cost, _ = best_circuit(flat, a, b, deadline=0.0)
-    assert cost == k  # the patched cover, no move needed
+    for use_native in (True, False):
+        _, cost, _ = best_circuit(flat, a, b, deadline=0.0, use_native=use_native)
+        assert cost == k  # the patched cover, no move needed
 
 
 
