@@ -44,7 +44,10 @@ Model (maximise; self-loops are standing still and are left out):
   iterated local search), the other circuits of that cost it came across as no-goods:
   it proves the incumbent (cost, key and canonical order) or returns the better
   circuit, and is repeated (length, root and second state then fixed) only while
-  ties turn up.
+  ties turn up. The better the incumbent, the fewer repeats: with the search in C
+  (``host.gaits.native``, 4 x 1000 kicks in 0.11 s) K = 16 seeds 0-7 took 0.45-0.84 s
+  in all (min of 3), against 0.63-1.37 s with the numpy search (2 x 40 kicks, 0.2 s,
+  the optimum on 4 of 8); with the optimum handed over at no cost, 0.33-0.73 s.
 
 Measured and left out (random [-10, 10], translate+x): the four sign patterns of
 |J_y|, |J_θ| as separate models (each pattern's LP bound equals the single model's, so
