@@ -424,8 +424,8 @@ def _short_cycles(T: np.ndarray, a, b, D: np.ndarray, n: int) -> list[np.ndarray
 
 
 def best_ratio_circuits(T: np.ndarray, a, b, D: np.ndarray,  # noqa: N803
-                        deadline: float, starts: int = 8, seed: int = 0
-                        ) -> list[tuple[int, ...]]:
+                        deadline: float, starts: int = 8, seed: int = 0,
+                        use_native: bool | None = None) -> list[tuple[int, ...]]:
     """Good circuits for the rate cost(J) / D (--per-second), best rate first.
 
     Dinkelbach on the local search above: every circuit is improved on cost(J) - lam·D
@@ -437,7 +437,9 @@ def best_ratio_circuits(T: np.ndarray, a, b, D: np.ndarray,  # noqa: N803
     constraints can take the first it allows. Up to ``deadline``
     (``time.perf_counter``): past it, every search stops at its next move. Measured
     (random [-10, 10] with durations): K = 256 took 41.6 s against a 4.3 s budget before
-    the searches and the cycle covers checked it; now 4.3 s, and 105 MB at most."""
+    the searches and the cycle covers checked it; now 4.3 s, and 105 MB at most. The
+    local searches run in C when the library is built (``use_native`` as for
+    ``best_circuit``), the kicks and lam here."""
     T = np.asarray(T, dtype=float)
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
@@ -453,9 +455,15 @@ def best_ratio_circuits(T: np.ndarray, a, b, D: np.ndarray,  # noqa: N803
     lam = max(circuit_rate(T, a, b, D, c) for c in cands)
     max_moves = 8 * k
 
+    fast = use_native if use_native is not None else USE_NATIVE and native.available(k, 4)
+
     def search(c: np.ndarray) -> np.ndarray:
         nonlocal lam
-        c = _Search(T4, np.append(a, -lam), b4).local_search(c, max_moves, deadline)
+        a4 = np.append(a, -lam)
+        if fast:
+            c = native.local_search(T4, a4, b4, c, max_moves, deadline - time.perf_counter())
+        else:
+            c = _Search(T4, a4, b4).local_search(c, max_moves, deadline)
         found.add(canonical(c))
         lam = max(lam, circuit_rate(T, a, b, D, c))
         return c

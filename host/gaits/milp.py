@@ -172,7 +172,13 @@ EPS = 1e-6
 MAX_LP_ROUNDS = 60
 SEPARATION_SHARE = 0.5  # of the time left, at most, for the root LP's cutting planes
 MAX_TIES = 32
-RATIO_START_S = 0.25  # --per-second: the heuristic start's time is this + K / 64 s
+# --per-second: the heuristic start's time is RATIO_START_S + K · RATIO_START_PER_K.
+# Measured (random [-10, 10] with durations, translate+x, the C local search): 0.05 +
+# K · 0.003 s made K = 16 seeds 0-3 1.05/1.90/0.69/1.79 -> 0.64/1.48/0.57/1.38 s (numpy
+# searches alike) and K = 32 seeds 0-3 in all 37.3 -> 41.7 s, but K = 64 seed 0 13.1 ->
+# 28.5 s (3 solves instead of 2): the start's rate matters more than its time there
+RATIO_START_S = 0.25
+RATIO_START_PER_K = 1 / 64
 TIE_SLACK = 1e-6  # --per-second: a circuit of N - rate·D >= -TIE_SLACK ties at that rate
 # --per-second: the heuristic start and the proof merged with the tie search (off: the
 # best-cost circuit's rate first, then only better rates, the tie search apart; the
@@ -1115,7 +1121,7 @@ def ratio_start_deadline(k: int, deadline: float) -> float:
     """When the rate heuristic's start must end: RATIO_START_S + K/64 s from now, or a
     tenth of the time left to ``deadline``."""
     now = time.perf_counter()
-    return now + min(RATIO_START_S + k / 64, 0.1 * max(deadline - now, 0.0))
+    return now + min(RATIO_START_S + k * RATIO_START_PER_K, 0.1 * max(deadline - now, 0.0))
 
 
 def _ratio_start(model: CycleModel, deadline: float) -> tuple[int, ...] | None:

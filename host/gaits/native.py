@@ -24,9 +24,11 @@ import numpy as np
 LIB_PATH = Path(__file__).resolve().parents[2] / "build" / "host" / "libmanduca_ils.so"
 MAX_K = 128  # ILS_MAX_K
 MAX_STARTS = 128  # ILS_MAX_STARTS
-VERSION = 1  # ILS_VERSION: a library of another version is not used
+MAX_AXES = 4  # ILS_MAX_AXES: x, y, theta and --per-second's cycle time
+VERSION = 2  # ILS_VERSION: a library of another version is not used
 STATS = ("moves", "searches", "kicks", "pool_full")
-ERRORS = {-1: "k outside [2, 128]", -2: "a start is not a circuit", -3: "bad count"}
+ERRORS = {-1: "k outside [2, 128]", -2: "a start is not a circuit",
+          -3: "a count or the number of axes out of range"}
 
 _i32p = np.ctypeslib.ndpointer(np.int32, flags="C_CONTIGUOUS")
 _f64p = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
@@ -46,17 +48,18 @@ def library() -> ctypes.CDLL | None:
     if lib.ils_version() != VERSION:
         return None
     lib.ils_local_search.restype = ctypes.c_int
-    lib.ils_local_search.argtypes = [ctypes.c_int, _f64p, _f64p, _f64p, _i32p,
-                                     ctypes.c_int, ctypes.c_int]
+    lib.ils_local_search.argtypes = [ctypes.c_int, ctypes.c_int, _f64p, _f64p, _f64p, _i32p,
+                                     ctypes.c_int, ctypes.c_int, ctypes.c_double]
     lib.ils_run.restype = ctypes.c_int
-    lib.ils_run.argtypes = [ctypes.c_int, _f64p, _f64p, _f64p, _i32p, _i32p, ctypes.c_int,
+    lib.ils_run.argtypes = [ctypes.c_int, ctypes.c_int, _f64p, _f64p, _f64p, _i32p, _i32p,
+                            ctypes.c_int,
                             ctypes.c_int, ctypes.c_int, ctypes.c_int, ctypes.c_uint64,
                             ctypes.c_double, _i32p, _i32p, ctypes.c_int, _f64p, _i64p]
     return lib
 
 
-def available(k: int) -> bool:
-    return 2 <= k <= MAX_K and library() is not None
+def available(k: int, axes: int = 3) -> bool:
+    return 2 <= k <= MAX_K and 1 <= axes <= MAX_AXES and library() is not None
 
 
 def _lib() -> ctypes.CDLL:
@@ -68,9 +71,12 @@ def _lib() -> ctypes.CDLL:
 
 
 def _args(T: np.ndarray, a, b):  # noqa: N803
-    return (np.ascontiguousarray(T, dtype=np.float64),
-            np.ascontiguousarray(a, dtype=np.float64),
-            np.ascontiguousarray(b, dtype=np.float64))
+    T = np.ascontiguousarray(T, dtype=np.float64)
+    a = np.ascontiguousarray(a, dtype=np.float64)
+    b = np.ascontiguousarray(b, dtype=np.float64)
+    if T.ndim != 3 or T.shape[1] != T.shape[2] or not a.shape == b.shape == (T.shape[0],):
+        raise ValueError(f"native local search: T {T.shape} with weights {a.shape}, {b.shape}")
+    return T, a, b
 
 
 def _check(rc: int) -> int:
@@ -79,14 +85,17 @@ def _check(rc: int) -> int:
     return rc
 
 
-def local_search(T: np.ndarray, a, b, c, max_moves: int) -> np.ndarray:  # noqa: N803
-    """Best-improvement local search from circuit c (at most max_moves moves)."""
+def local_search(T: np.ndarray, a, b, c, max_moves: int,  # noqa: N803
+                 budget_s: float | None = None) -> np.ndarray:
+    """Best-improvement local search from circuit c (at most max_moves moves, none
+    after budget_s seconds). T: (axes, K, K), axes <= MAX_AXES."""
     lib = _lib()
     T, a, b = _args(T, a, b)
     k = T.shape[1]
     buf = np.zeros(k + 1, dtype=np.int32)
     buf[: len(c)] = c
-    n = _check(lib.ils_local_search(k, T, a, b, buf, len(c), max_moves))
+    n = _check(lib.ils_local_search(k, T.shape[0], T, a, b, buf, len(c), max_moves,
+                                    -1.0 if budget_s is None else max(budget_s, 0.0)))
     return buf[:n].astype(int)
 
 
@@ -106,7 +115,7 @@ def iterated_search(T: np.ndarray, a, b, starts: list[np.ndarray], restarts: int
     plen = np.zeros(pool_cap, dtype=np.int32)
     best = np.zeros(1)
     stats = np.zeros(len(STATS), dtype=np.int64)
-    n = _check(lib.ils_run(k, T, a, b, np.ascontiguousarray(flat), lens, len(starts),
+    n = _check(lib.ils_run(k, T.shape[0], T, a, b, np.ascontiguousarray(flat), lens, len(starts),
                            restarts, rounds, max_moves, seed & (2**64 - 1),
                            -1.0 if budget_s is None else max(budget_s, 0.0),
                            pool, plen, pool_cap, best, stats))

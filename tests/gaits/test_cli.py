@@ -75,7 +75,8 @@ def test_per_second_time_limit_in_text_and_json(tmp_path: Path, capsys) -> None:
     d = json.loads(out)
     assert code == 0 and d["optimal"] is False and 0 < d["gap"] < 1
     code, out, _ = run(capsys, *args)
-    assert code == 0 and "(mm, deg per s)" in out and "time limit reached, gap" in out
+    text = " ".join(out.split())  # the table wraps long gaits at the console's width
+    assert code == 0 and "(mm, deg per s)" in text and "time limit reached, gap" in text
 
 
 def test_enumerate_refuses_large_k(tmp_path: Path, capsys) -> None:

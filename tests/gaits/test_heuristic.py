@@ -138,7 +138,9 @@ def test_ratio_start_ranks_valid_circuits_by_rate(inst, equal_times) -> None:
     T, a, b, rng = inst
     k = T.shape[1]
     D = np.full((k, k), 0.5) if equal_times else rng.uniform(0.2, 3.0, size=(k, k))
-    out = best_ratio_circuits(T, a, b, D, deadline=time.perf_counter() + 0.05)
+    use_native = bool(rng.integers(2))  # its local searches in C, or in numpy
+    out = best_ratio_circuits(T, a, b, D, deadline=time.perf_counter() + 0.05,
+                              use_native=use_native)
     assert out and len(set(out)) == len(out)
     for c in out:
         assert c == canonical(c) and len(c) >= 2 and len(set(c)) == len(c)
@@ -161,7 +163,8 @@ def test_ratio_start_past_its_deadline_stops_at_the_short_circuits() -> None:
     T = rng.integers(-10, 11, size=(3, k, k)).astype(float) * (1 - np.eye(k))
     D = rng.uniform(0.1, 0.6, size=(k, k))
     t = TASKS["translate+x"]
-    out = best_ratio_circuits(T, t.a, t.b, D, deadline=0.0)
-    assert 1 <= len(out) <= 8 and all(len(c) == 2 for c in out)
+    for use_native in (True, False):
+        out = best_ratio_circuits(T, t.a, t.b, D, deadline=0.0, use_native=use_native)
+        assert 1 <= len(out) <= 8 and all(len(c) == 2 for c in out)
     pairs = [circuit_rate(T, t.a, t.b, D, (i, j)) for i in range(k) for j in range(i + 1, k)]
     assert np.isclose(circuit_rate(T, t.a, t.b, D, out[0]), max(pairs))

@@ -40,12 +40,16 @@ def instances(draw, kmax: int = 18, integral: bool | None = None):
 
 
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(instances(integral=True), st.integers(0, 200))
-def test_local_search_ends_where_the_reference_does(inst, max_moves: int) -> None:
+@given(instances(integral=True), st.integers(0, 200), st.booleans())
+def test_local_search_ends_where_the_reference_does(inst, max_moves: int, rate: bool) -> None:
     """Integral rewards: every gain is exact, so equal gains are equal in both and the
-    first of them (the reference's order) must be the same move."""
+    first of them (the reference's order) must be the same move. ``rate``: the
+    --per-second search, cost - lam·D with integral cycle times D as a fourth axis."""
     T, a, b, rng = inst
     k = T.shape[1]
+    if rate:
+        T = np.concatenate([T, rng.integers(1, 6, size=(1, k, k)).astype(float)])
+        a, b = np.append(a, -float(rng.integers(0, 4))), np.append(b, 0.0)
     c = rng.permutation(k)[: int(rng.integers(2, k + 1))]
     ref = _Search(T, a, b).local_search(c.copy(), max_moves)
     assert native.local_search(T, a, b, c.copy(), max_moves).tolist() == ref.tolist()
@@ -136,6 +140,15 @@ def test_bad_starts_are_refused(start: list[int], what: str) -> None:
         native.iterated_search(T, t.a, t.b, [np.array(start)], 1, 1, 10, 0, None)
     with pytest.raises(ValueError, match=what):
         native.local_search(T, t.a, t.b, np.array(start), 10)
+
+
+def test_weights_that_do_not_match_the_axes_are_refused() -> None:
+    T = np.zeros((5, 4, 4))  # one axis more than the C search holds
+    with pytest.raises(ValueError, match="number of axes"):
+        native.local_search(T, np.ones(5), np.zeros(5), np.array([0, 1]), 1)
+    with pytest.raises(ValueError, match="weights"):
+        native.local_search(T[:3], np.ones(4), np.zeros(3), np.array([0, 1]), 1)
+    assert not native.available(4, axes=5)
 
 
 def test_k_out_of_range_is_refused_and_falls_back_to_numpy() -> None:

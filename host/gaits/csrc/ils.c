@@ -12,9 +12,9 @@
 #define ILS_MAX_STARTS 128 /* the cycle covers: 5 multipliers ^ 3 penalised axes */
 
 typedef struct {
-    int k;
+    int k, axes;
     const double *T;
-    double a[ILS_AXES], b[ILS_AXES];
+    double a[ILS_MAX_AXES], b[ILS_MAX_AXES];
     double deadline; /* CLOCK_MONOTONIC seconds; < 0: none */
 } prob_t;
 
@@ -36,11 +36,16 @@ static int past_deadline(const prob_t *p)
     return p->deadline >= 0.0 && now_s() > p->deadline;
 }
 
-/* a.J - b.|J|, the terms in the reference's order (a then b, per axis) */
-static inline double cost_of(const prob_t *p, const double J[ILS_AXES])
+/* a.J - b.|J|, the terms in the reference's order (a then b, per axis). The hot
+ * functions take the number of axes as an argument: best_move is inlined once per
+ * count (AXES_CASES), so that each copy's axis loops have a constant bound (a runtime
+ * bound made the K = 16 search 2x slower). */
+#define ILS_HOT static inline __attribute__((always_inline))
+
+ILS_HOT double cost_axes(const prob_t *p, const double J[ILS_MAX_AXES], int axes)
 {
     double v = 0.0;
-    for (int L = 0; L < ILS_AXES; L++) {
+    for (int L = 0; L < axes; L++) {
         if (p->a[L] != 0.0)
             v = v + p->a[L] * J[L];
         if (p->b[L] != 0.0)
@@ -49,9 +54,14 @@ static inline double cost_of(const prob_t *p, const double J[ILS_AXES])
     return v;
 }
 
-static void sums(const prob_t *p, const int32_t *c, int n, double J[ILS_AXES])
+static double cost_of(const prob_t *p, const double J[ILS_MAX_AXES])
 {
-    for (int L = 0; L < ILS_AXES; L++) {
+    return cost_axes(p, J, p->axes);
+}
+
+static void sums(const prob_t *p, const int32_t *c, int n, double J[ILS_MAX_AXES])
+{
+    for (int L = 0; L < p->axes; L++) {
         double s = 0.0;
         for (int t = 0; t < n; t++)
             s += tr(p, L, c[t], c[(t + 1) % n]);
@@ -61,7 +71,7 @@ static void sums(const prob_t *p, const int32_t *c, int n, double J[ILS_AXES])
 
 static double circuit_cost(const prob_t *p, const int32_t *c, int n)
 {
-    double J[ILS_AXES];
+    double J[ILS_MAX_AXES];
     sums(p, c, n, J);
     return cost_of(p, J);
 }
@@ -75,14 +85,14 @@ typedef struct {
     int x, y, s, rev; /* the candidate's indices (and Or-opt's run length, direction) */
 } move_t;
 
-static inline void consider(const prob_t *p, const double J[ILS_AXES], double base,
-                            const double dj[ILS_AXES], move_t *m, enum kind kind, int x,
-                            int y, int s, int rev)
+ILS_HOT void consider(const prob_t *p, int axes, const double J[ILS_MAX_AXES], double base,
+                      const double dj[ILS_MAX_AXES], move_t *m, enum kind kind, int x, int y,
+                      int s, int rev)
 {
-    double Jn[ILS_AXES];
-    for (int L = 0; L < ILS_AXES; L++)
+    double Jn[ILS_MAX_AXES];
+    for (int L = 0; L < axes; L++)
         Jn[L] = J[L] + dj[L];
-    double g = cost_of(p, Jn) - base;
+    double g = cost_axes(p, Jn, axes) - base;
     if (g > m->gain) { /* strict: the first of equal gains stays */
         m->gain = g;
         m->kind = kind;
@@ -96,12 +106,13 @@ static inline void consider(const prob_t *p, const double J[ILS_AXES], double ba
 /* The best move of c, scanned in the reference's order: insert (p, q), remove p,
  * replace (p, q), Or-opt s = 1 forward, 2 forward, 2 reversed, 3 forward,
  * 3 reversed (p, qq), 2-opt (i, j). */
-static move_t best_move(const prob_t *p, const int32_t *c, int n, const double J[ILS_AXES])
+ILS_HOT move_t best_move_axes(const prob_t *p, const int32_t *c, int n,
+                              const double J[ILS_MAX_AXES], int axes)
 {
     int k = p->k;
     move_t m = {IMPROVE_TOL, MV_NONE, 0, 0, 0, 0};
-    double base = cost_of(p, J);
-    double dj[ILS_AXES];
+    double base = cost_axes(p, J, axes);
+    double dj[ILS_MAX_AXES];
     uint8_t on[ILS_MAX_K] = {0};
     int32_t out[ILS_MAX_K];
     int nout = 0;
@@ -114,26 +125,26 @@ static move_t best_move(const prob_t *p, const int32_t *c, int n, const double J
     for (int q0 = 0; q0 < n; q0++) { /* insert out[q] after c[p] */
         int ci = c[q0], nx = c[(q0 + 1) % n];
         for (int q = 0; q < nout; q++) {
-            for (int L = 0; L < ILS_AXES; L++)
+            for (int L = 0; L < axes; L++)
                 dj[L] = tr(p, L, ci, out[q]) + tr(p, L, out[q], nx) - tr(p, L, ci, nx);
-            consider(p, J, base, dj, &m, MV_INSERT, q0, q, 0, 0);
+            consider(p, axes, J, base, dj, &m, MV_INSERT, q0, q, 0, 0);
         }
     }
     if (n > 2) {
         for (int q0 = 0; q0 < n; q0++) { /* remove c[p] */
             int pv = c[(q0 + n - 1) % n], ci = c[q0], nx = c[(q0 + 1) % n];
-            for (int L = 0; L < ILS_AXES; L++)
+            for (int L = 0; L < axes; L++)
                 dj[L] = tr(p, L, pv, nx) - tr(p, L, pv, ci) - tr(p, L, ci, nx);
-            consider(p, J, base, dj, &m, MV_REMOVE, q0, 0, 0, 0);
+            consider(p, axes, J, base, dj, &m, MV_REMOVE, q0, 0, 0, 0);
         }
     }
     for (int q0 = 0; q0 < n; q0++) { /* replace c[p] by out[q] */
         int pv = c[(q0 + n - 1) % n], ci = c[q0], nx = c[(q0 + 1) % n];
         for (int q = 0; q < nout; q++) {
-            for (int L = 0; L < ILS_AXES; L++)
+            for (int L = 0; L < axes; L++)
                 dj[L] = (tr(p, L, pv, out[q]) + tr(p, L, out[q], nx)) -
                         (tr(p, L, pv, ci) + tr(p, L, ci, nx));
-            consider(p, J, base, dj, &m, MV_REPLACE, q0, q, 0, 0);
+            consider(p, axes, J, base, dj, &m, MV_REPLACE, q0, q, 0, 0);
         }
     }
     /* Or-opt: the run c[p .. p+s-1] moved between rest positions qq, qq + 1 of the
@@ -143,8 +154,8 @@ static move_t best_move(const prob_t *p, const int32_t *c, int n, const double J
             for (int q0 = 0; q0 < n; q0++) {
                 int pv = c[(q0 + n - 1) % n], first = c[q0], last = c[(q0 + s - 1) % n];
                 int nx = c[(q0 + s) % n];
-                double close[ILS_AXES], inner[ILS_AXES];
-                for (int L = 0; L < ILS_AXES; L++) {
+                double close[ILS_MAX_AXES], inner[ILS_MAX_AXES];
+                for (int L = 0; L < axes; L++) {
                     close[L] = tr(p, L, pv, nx) - tr(p, L, pv, first) - tr(p, L, last, nx);
                     double fw = 0.0, bw = 0.0;
                     for (int t = 0; t < s - 1; t++) {
@@ -156,19 +167,19 @@ static move_t best_move(const prob_t *p, const int32_t *c, int n, const double J
                 }
                 for (int qq = 0; qq < n - s - 1; qq++) {
                     int u = c[(q0 + s + qq) % n], w = c[(q0 + s + qq + 1) % n];
-                    for (int L = 0; L < ILS_AXES; L++) {
+                    for (int L = 0; L < axes; L++) {
                         double keep = close[L] - tr(p, L, u, w);
                         dj[L] = rev ? keep + tr(p, L, u, last) + tr(p, L, first, w) + inner[L]
                                     : keep + tr(p, L, u, first) + tr(p, L, last, w);
                     }
-                    consider(p, J, base, dj, &m, MV_OR, q0, qq, s, rev);
+                    consider(p, axes, J, base, dj, &m, MV_OR, q0, qq, s, rev);
                 }
             }
         }
     }
     if (n >= 3) { /* 2-opt on d = c c: reverse d[i .. j], i = 1 .. n, j = i+1 .. i+n-2 */
-        double F[ILS_AXES][2 * ILS_MAX_K], B[ILS_AXES][2 * ILS_MAX_K];
-        for (int L = 0; L < ILS_AXES; L++) {
+        double F[ILS_MAX_AXES][2 * ILS_MAX_K], B[ILS_MAX_AXES][2 * ILS_MAX_K];
+        for (int L = 0; L < axes; L++) {
             F[L][0] = B[L][0] = 0.0;
             for (int t = 0; t < 2 * n - 1; t++) {
                 int u = c[t % n], w = c[(t + 1) % n];
@@ -181,16 +192,30 @@ static move_t best_move(const prob_t *p, const int32_t *c, int n, const double J
             for (int jc = 0; jc < n - 2; jc++) {
                 int j = i + 1 + jc;
                 int dj0 = c[j % n], dj1 = c[(j + 1) % n];
-                for (int L = 0; L < ILS_AXES; L++) {
+                for (int L = 0; L < axes; L++) {
                     double old = tr(p, L, di1, di) + (F[L][j] - F[L][i]) + tr(p, L, dj0, dj1);
                     double nw = tr(p, L, di1, dj0) + (B[L][j] - B[L][i]) + tr(p, L, di, dj1);
                     dj[L] = nw - old;
                 }
-                consider(p, J, base, dj, &m, MV_TWOOPT, i, jc, 0, 0);
+                consider(p, axes, J, base, dj, &m, MV_TWOOPT, i, jc, 0, 0);
             }
         }
     }
     return m;
+}
+
+static move_t best_move(const prob_t *p, const int32_t *c, int n, const double J[ILS_MAX_AXES])
+{
+    switch (p->axes) { /* AXES_CASES: one inlined copy per count */
+    case 1:
+        return best_move_axes(p, c, n, J, 1);
+    case 2:
+        return best_move_axes(p, c, n, J, 2);
+    case 3:
+        return best_move_axes(p, c, n, J, 3);
+    default:
+        return best_move_axes(p, c, n, J, ILS_MAX_AXES);
+    }
 }
 
 /* c after move m, into nc; returns its length */
@@ -251,7 +276,7 @@ static int apply_move(const int32_t *c, int n, int k, const move_t *m, int32_t *
 
 static int local_search(const prob_t *p, int32_t *c, int n, int max_moves, int64_t *moves)
 {
-    double J[ILS_AXES];
+    double J[ILS_MAX_AXES];
     int32_t nc[ILS_MAX_K + 1];
     for (int it = 0; it < max_moves; it++) {
         if (past_deadline(p))
@@ -428,33 +453,34 @@ static int valid_circuit(int k, const int32_t *c, int n)
     return 1;
 }
 
-static void init_prob(prob_t *p, int k, const double *T, const double *a, const double *b,
-                      double deadline)
+static void init_prob(prob_t *p, int k, int axes, const double *T, const double *a,
+                      const double *b, double deadline)
 {
     p->k = k;
+    p->axes = axes;
     p->T = T;
-    for (int L = 0; L < ILS_AXES; L++) {
+    for (int L = 0; L < axes; L++) {
         p->a[L] = a[L];
         p->b[L] = b[L];
     }
     p->deadline = deadline;
 }
 
-int ils_local_search(int k, const double *T, const double *a, const double *b,
-                     int32_t *c, int n, int max_moves)
+int ils_local_search(int k, int axes, const double *T, const double *a, const double *b,
+                     int32_t *c, int n, int max_moves, double budget_s)
 {
     if (k < 2 || k > ILS_MAX_K)
         return ILS_EBADK;
+    if (axes < 1 || axes > ILS_MAX_AXES || max_moves < 0)
+        return ILS_EBADARG;
     if (!valid_circuit(k, c, n))
         return ILS_EBADSTART;
-    if (max_moves < 0)
-        return ILS_EBADARG;
     prob_t p;
-    init_prob(&p, k, T, a, b, -1.0);
+    init_prob(&p, k, axes, T, a, b, budget_s < 0.0 ? -1.0 : now_s() + budget_s);
     return local_search(&p, c, n, max_moves, NULL);
 }
 
-int ils_run(int k, const double *T, const double *a, const double *b,
+int ils_run(int k, int axes, const double *T, const double *a, const double *b,
             const int32_t *starts, const int32_t *start_len, int n_starts,
             int restarts, int rounds, int max_moves, uint64_t seed, double budget_s,
             int32_t *pool, int32_t *pool_len, int pool_cap, double *best_cost,
@@ -462,8 +488,8 @@ int ils_run(int k, const double *T, const double *a, const double *b,
 {
     if (k < 2 || k > ILS_MAX_K)
         return ILS_EBADK;
-    if (n_starts < 0 || n_starts > ILS_MAX_STARTS || restarts < 0 || rounds < 0 ||
-        max_moves < 0 || pool_cap < 1)
+    if (axes < 1 || axes > ILS_MAX_AXES || n_starts < 0 || n_starts > ILS_MAX_STARTS ||
+        restarts < 0 || rounds < 0 || max_moves < 0 || pool_cap < 1)
         return ILS_EBADARG;
     static const int32_t none[1] = {0};
     if (!starts)
@@ -481,7 +507,7 @@ int ils_run(int k, const double *T, const double *a, const double *b,
         off += (size_t)clen[i];
     }
     prob_t p;
-    init_prob(&p, k, T, a, b, budget_s < 0.0 ? -1.0 : now_s() + budget_s);
+    init_prob(&p, k, axes, T, a, b, budget_s < 0.0 ? -1.0 : now_s() + budget_s);
     pool_t pl = {pool, pool_len, pool_cap, 0, k, -INFINITY, 0};
     int64_t st[ILS_NSTATS] = {0};
     uint64_t rng = seed;

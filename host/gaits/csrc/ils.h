@@ -8,7 +8,9 @@
  * (host/gaits/native.py). No heap: every buffer is on the stack, bounded by
  * ILS_MAX_K, and every loop is bounded.
  *
- * T is (3, k, k) row-major: T[L*k*k + i*k + j] is axis L's reward of i -> j.
+ * T is (axes, k, k) row-major: T[L*k*k + i*k + j] is axis L's reward of i -> j; a
+ * and b have `axes` weights (b >= 0). --per-second searches cost - lam.D with the
+ * cycle times D as a fourth axis (a = -lam, b = 0).
  * Circuits are arrays of distinct state indices, at least two.
  */
 #ifndef MANDUCA_ILS_H
@@ -17,13 +19,13 @@
 #include <stdint.h>
 
 #define ILS_MAX_K 128
-#define ILS_AXES 3
-#define ILS_VERSION 1
+#define ILS_MAX_AXES 4 /* x, y, theta, and the cycle time of --per-second */
+#define ILS_VERSION 2
 
 enum {
     ILS_EBADK = -1,     /* k outside [2, ILS_MAX_K] */
     ILS_EBADSTART = -2, /* a start is not a circuit of distinct states in [0, k) */
-    ILS_EBADARG = -3,   /* a count or capacity out of range */
+    ILS_EBADARG = -3,   /* a count, capacity or number of axes out of range */
 };
 
 /* Counters of one ils_run, in this order in the stats array (moves made, local
@@ -32,10 +34,11 @@ enum { ILS_STAT_MOVES, ILS_STAT_SEARCHES, ILS_STAT_KICKS, ILS_STAT_POOL_FULL, IL
 
 int ils_version(void);
 
-/* Best-improvement local search from c[0..n) in place, at most max_moves moves.
- * Returns the circuit's new length, or a negative ILS_E* code. */
-int ils_local_search(int k, const double *T, const double *a, const double *b,
-                     int32_t *c, int n, int max_moves);
+/* Best-improvement local search from c[0..n) in place (c has room for k states), at
+ * most max_moves moves, none after budget_s seconds (< 0: no limit). Returns the
+ * circuit's new length, or a negative ILS_E* code. */
+int ils_local_search(int k, int axes, const double *T, const double *a, const double *b,
+                     int32_t *c, int n, int max_moves, double budget_s);
 
 /* The search of heuristic.best_circuit after its cycle covers:
  *  - each start (starts: n_starts circuits back to back, start_len their lengths,
@@ -52,7 +55,7 @@ int ils_local_search(int k, const double *T, const double *a, const double *b,
  * budget_s < 0: no time limit; else no move, kick or start after that many seconds
  * (the first start's search stops too). Returns the pool size (>= 1) and the best
  * cost in *best_cost, or a negative ILS_E* code. stats: ILS_NSTATS counters. */
-int ils_run(int k, const double *T, const double *a, const double *b,
+int ils_run(int k, int axes, const double *T, const double *a, const double *b,
             const int32_t *starts, const int32_t *start_len, int n_starts,
             int restarts, int rounds, int max_moves, uint64_t seed, double budget_s,
             int32_t *pool, int32_t *pool_len, int pool_cap, double *best_cost,
