@@ -28,11 +28,13 @@ TASK_LIST = sorted(TASKS)
 
 
 @st.composite
-def instances(draw, kmax=9):
+def instances(draw, kmax: int = 9, integral: bool | None = None):
+    """(T, a, b, rng): K <= kmax, integral rewards in [-3, 3] or uniform in [-5, 5]
+    (``integral`` None: either), a task's weights, and a generator for the rest."""
     k = draw(st.integers(2, kmax))
     seed = draw(st.integers(0, 2**31))
     rng = np.random.default_rng(seed)
-    if draw(st.booleans()):
+    if draw(st.booleans()) if integral is None else integral:
         T = rng.integers(-3, 4, size=(3, k, k)).astype(float)
     else:
         T = rng.uniform(-5, 5, size=(3, k, k))

@@ -13,8 +13,7 @@ from hypothesis import strategies as st
 from host.gaits import TASKS, native
 from host.gaits.circuits import canonical, circuits
 from host.gaits.heuristic import _assignment_starts, _Search, best_circuit, circuit_cost
-
-TASK_LIST = sorted(TASKS)
+from tests.gaits.test_heuristic import instances
 
 
 @pytest.fixture(autouse=True, scope="module")
@@ -24,23 +23,8 @@ def _built() -> None:
                     "(make test does)")
 
 
-@st.composite
-def instances(draw, kmax: int = 18, integral: bool | None = None):
-    k = draw(st.integers(2, kmax))
-    rng = np.random.default_rng(draw(st.integers(0, 2**31)))
-    if integral is None:
-        integral = draw(st.booleans())
-    if integral:
-        T = rng.integers(-5, 6, size=(3, k, k)).astype(float)
-    else:
-        T = rng.uniform(-5, 5, size=(3, k, k))
-    T *= 1 - np.eye(k)
-    task = TASKS[draw(st.sampled_from(TASK_LIST))]
-    return T, np.array(task.a, dtype=float), np.array(task.b, dtype=float), rng
-
-
 @settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(instances(integral=True), st.integers(0, 200), st.booleans())
+@given(instances(kmax=18, integral=True), st.integers(0, 200), st.booleans())
 def test_local_search_ends_where_the_reference_does(inst, max_moves: int, rate: bool) -> None:
     """Integral rewards: every gain is exact, so equal gains are equal in both and the
     first of them (the reference's order) must be the same move. ``rate``: the
@@ -56,7 +40,7 @@ def test_local_search_ends_where_the_reference_does(inst, max_moves: int, rate: 
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(instances(integral=False))
+@given(instances(kmax=18, integral=False))
 def test_real_valued_local_optima_agree_in_cost(inst) -> None:
     """Real rewards: the sums may round differently, so the circuits may part at a near
     tie, but each is a local optimum of the reference's neighbourhood."""

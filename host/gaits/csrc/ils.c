@@ -37,8 +37,8 @@ static int past_deadline(const prob_t *p)
 }
 
 /* a.J - b.|J|, the terms in the reference's order (a then b, per axis). The hot
- * functions take the number of axes as an argument: best_move is inlined once per
- * count (AXES_CASES), so that each copy's axis loops have a constant bound (a runtime
+ * functions take the number of axes as an argument: best_move inlines best_move_axes
+ * once per count, so that each copy's axis loops have a constant bound (a runtime
  * bound made the K = 16 search 2x slower). */
 #define ILS_HOT static inline __attribute__((always_inline))
 
@@ -206,7 +206,7 @@ ILS_HOT move_t best_move_axes(const prob_t *p, const int32_t *c, int n,
 
 static move_t best_move(const prob_t *p, const int32_t *c, int n, const double J[ILS_MAX_AXES])
 {
-    switch (p->axes) { /* AXES_CASES: one inlined copy per count */
+    switch (p->axes) { /* one inlined copy per count (1-4, checked by the callers) */
     case 1:
         return best_move_axes(p, c, n, J, 1);
     case 2:
