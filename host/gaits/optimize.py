@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from host.errors import UsageError
+from host.gaits import heuristic, native
 from host.gaits.circuits import ENUMERATE_MAX_K, arcs_of, canonical, circuit_count
 from host.gaits.enumeration import score_all, top_indices
 from host.gaits.objective import Objective, Problem, build_problem
@@ -120,7 +121,11 @@ def _by_milp(problem: Problem, n: int, time_limit: float | None,
     out = milp.solve_top(problem, n, time_limit, progress)
     if not out.cycles and problem.objective.max_std is not None and out.infeasible:
         raise _infeasible(problem)
-    return out.cycles, None, out.optimal, out.gap, out.stats
+    # where the incumbent heuristic ran: "C" (host.gaits.native) or "numpy" (its library
+    # not built, or K above its bound)
+    fast = heuristic.USE_NATIVE and native.available(problem.k)
+    return out.cycles, None, out.optimal, out.gap, {**out.stats,
+                                                    "incumbent_search": "C" if fast else "numpy"}
 
 
 def _infeasible(problem: Problem) -> UsageError:
@@ -186,6 +191,9 @@ def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> 
         how = NARROWING_LINES.get(res.stats.get("narrowing", "none"))
         if how:
             lines.append(how.format(k=k, n=res.stats.get("level_solves", 0)))
+        if res.stats.get("incumbent_search") == "numpy" and k <= native.MAX_K:
+            lines.append("The incumbent heuristic ran in numpy, 15-30x slower than in C: "
+                         f"{native.LIB_PATH.name} is not loaded (`make host-native` builds it).")
     if not cands and not res.optimal:
         lines.append("The time limit was reached before the solver found any circuit: "
                      "no answer yet (raise --time-limit).")

@@ -141,3 +141,20 @@ def test_k_out_of_range_is_refused_and_falls_back_to_numpy() -> None:
     with pytest.raises(ValueError, match="k outside"):
         native.local_search(T, t.a, t.b, np.array([0, 1]), 1)
     assert not native.available(native.MAX_K + 1) and native.available(native.MAX_K)
+
+
+def test_optimize_says_where_its_incumbent_search_ran(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The answer records "C" or "numpy"; with numpy (the library not loaded) its
+    reasoning says so and how to build the library. Same gait either way."""
+    from host.gaits import optimize
+    from host.synthetic import random_rewards
+
+    r = random_rewards(3, 2, seed=2)  # K = 8 on the MILP
+    fast = optimize(r, "translate+x", top=1, method="milp")
+    assert fast.stats["incumbent_search"] == "C"
+    assert not any("numpy" in line for line in fast.reasoning)
+    monkeypatch.setattr(native, "available", lambda k, axes=3: False)
+    slow = optimize(r, "translate+x", top=1, method="milp")
+    assert slow.stats["incumbent_search"] == "numpy"
+    assert any("make host-native" in line for line in slow.reasoning)
+    assert slow.best.states == fast.best.states
