@@ -94,9 +94,12 @@ Kaufmann's bound, x and y of the three decisive arcs only) gives E[trials] >= 85
 It is also below what a learner right >= 95% on Table I and on a single robot next to it
 can do: ``walk_bound`` counts the walk (moves to reach a transition are trials) and the
 theta kink, and finds lambda, Table I with the decisive means moved by 0.24 at most so
-that S_I2 beats S_I1 by 1, for which E[trials] >= 524 on Table I. Run on lambda (200
-seeds), the learner is right 83.5% of the time (default; its claims of 0.95 78.8%),
-70.5% with --epsilon 0.25: its figures on Table I lean on a bias towards S_I1. The
+that S_I2 beats S_I1 by 1, for which E[trials] >= 516 on Table I (numpy 2.4, scipy
+1.17; 524 on an earlier install, whose SLSQP search ended at another lambda: the bound
+holds for whichever it returns). Run on lambda (200 seeds), the learner is right 76.5%
+of the time (default; its claims of 0.95 75.4%), 72.0% with --epsilon 0.25 (71.0%); on
+the earlier lambda 83.5% (78.8%) and 70.5%: its figures on Table I lean on a bias
+towards S_I1. The
 estimated |J_L| near 0 is too large (noise only adds to |J|), more so for gaits of more
 transitions: the estimate of cost(S_I1) - cost(S_I2) is off by +1.3, +0.7, +0.4 at 6, 25,
 100 trials per arc on lambda (true gap -1) and by +0.5, +0.15, +0.06 on Table I (true +1),

@@ -34,8 +34,9 @@ noise on the kink axes and on the transitions both gaits share.
 ``walk_bound`` counts the first and the last of those, for a weaker demand: right on
 this robot and on one alternative next to it (the runner-up ahead by a margin), which
 it returns as a Rewards object, so that a learner can be run on it too. Paper I-shape,
-sigma = 3: ``lower_bound`` 859 trials; ``walk_bound`` 524, for an alternative whose
-decisive means are moved by 0.24 at most (``make bench``, module adaptive), and 2077
+sigma = 3: ``lower_bound`` 859 trials; ``walk_bound`` 516, for an alternative whose
+decisive means are moved by 0.24 at most (``make bench``, module adaptive; numpy 2.4,
+scipy 1.17: an earlier install's SLSQP search ended at another alternative, 524), and 2077
 with a margin near 0 (lower_bound's demand, alternatives all the way to a tie).
 """
 
