@@ -14,6 +14,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
+from host.gaits.confidence import CLEAR
 from host.rewards import Rewards
 
 KEYS = ("preset", "surface", "seed", "rewards", "gaits", "executed", "trials", "wall_s",
@@ -74,8 +75,11 @@ def report_markdown(rep: dict[str, Any], meta: dict[str, Any], plots: list[Path]
            "## Learned reward matrices (mean ± 95% interval, mm and degrees)", ""]
     for key, name in (("Tx", "T_x (mm)"), ("Ty", "T_y (mm)"), ("Ttheta", "T_θ (deg)")):
         out += [f"**{name}**", "", *_matrix_md(rw, key), ""]
-    out += ["## Chosen gaits", "", "| task | gait | cost | J_x | J_y | J_θ | method |",
-            "|---|---|---|---|---|---|---|"]
+    out += ["## Chosen gaits", "",
+            "P(beats still): how sure the learned std and trial counts make it that the gait "
+            "beats standing still (host.gaits.confidence).", "",
+            "| task | gait | cost | J_x | J_y | J_θ | P(beats still) | method |",
+            "|---|---|---|---|---|---|---|---|"]
     for task, g in rep["gaits"].items():
         b = g["best"]
         gait = " → ".join([*b["states"], b["states"][0]]) if b["states"] else \
@@ -83,8 +87,11 @@ def report_markdown(rep: dict[str, Any], meta: dict[str, Any], plots: list[Path]
         how = str(g.get("method"))
         if not g.get("optimal", True):
             how += f" (gap {g.get('gap')})"
+        conf = g.get("confidence")
+        p = "-" if not conf else f"{conf['p_beats_still']:.3f}" + \
+            ("" if conf["p_beats_still"] >= CLEAR else " (not clear)")
         out.append(f"| {task} | {gait} | {b['cost']:+.2f} | {b['J']['x']:+.2f} | "
-                   f"{b['J']['y']:+.2f} | {b['J']['theta']:+.2f} | {how} |")
+                   f"{b['J']['y']:+.2f} | {b['J']['theta']:+.2f} | {p} | {how} |")
     out += ["", "## Predicted against measured, per cycle", "",
             "| task | cycles | Δx mm (pred) | Δy mm (pred) | Δθ deg (pred) | x ratio | θ ratio |",
             "|---|---|---|---|---|---|---|"]

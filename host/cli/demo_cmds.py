@@ -23,6 +23,7 @@ from rich.console import Console
 from rich.table import Table
 
 from host.errors import UsageError
+from host.gaits.confidence import CLEAR
 from host.learning.rundir import RunDir
 
 TASKS = ("translate+x", "rotate+", "rotate-")
@@ -239,6 +240,9 @@ def summary_table(rep: dict[str, Any], run_dir: Path) -> Table:
     for task, g in rep["gaits"].items():
         states = g["best"]["states"]
         gait = "→".join([*states, states[0]]) if states else "standing still"
+        conf = g.get("confidence")
+        if conf and conf["p_beats_still"] < CLEAR:
+            gait += f"\n(not clear: P {conf['p_beats_still']:.2f})"
         e = rep["executed"].get(task)
         if e is None:
             t.add_row(task, gait, "-", "-", "-")

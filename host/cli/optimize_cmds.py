@@ -42,7 +42,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "optimal, gap and tie_break_proven (false when more circuits tie at the "
                    "proven cost than the MILP's tie search collects, or when --time-limit "
                    "ran out after the cost was proven; null where ties were not searched: "
-                   "the cost not proven (optimal false), or --risk above K = 16)")
+                   "the cost not proven (optimal false), or --risk above K = 16), and "
+                   "confidence: the best gait's cost posterior from the file's std and n "
+                   "(sd, p_beats_still, p_beats_runner_up, min_trials; null without them)")
     p.add_argument("--method", default="auto", choices=METHODS,
                    help="auto (enumerate up to K = 8, else MILP), enumerate, milp")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
@@ -135,7 +137,10 @@ def _print_result(res: OptimizeResult, units: dict[str, str], per_second: bool =
     if res.moves:
         con.print(f"[bold]best for {res.task}:[/] {','.join(res.best.states)}  "
                   f"cost {res.best.cost:.4g} {u}; method {res.method}, "
-                  f"{'optimal' if res.optimal else _gap_text(res.gap)}\n", highlight=False)
+                  f"{'optimal' if res.optimal else _gap_text(res.gap)}"
+                  + ("" if res.confidence is None or res.confidence.clear else
+                     f"; [yellow]not clear (P(beats standing still) "
+                     f"{res.confidence.beats_still:.2f})[/]") + "\n", highlight=False)
     elif res.optimal or res.ranked:
         con.print(f"[bold]best for {res.task}:[/] stand still (no gait beats it)\n",
                   highlight=False)

@@ -17,6 +17,8 @@ import numpy as np
 from host.errors import UsageError
 from host.gaits import heuristic, native
 from host.gaits.circuits import ENUMERATE_MAX_K, arcs_of, canonical, circuit_count
+from host.gaits.confidence import describe as describe_confidence
+from host.gaits.confidence import gait_confidence
 from host.gaits.enumeration import score_all, top_indices
 from host.gaits.objective import Objective, Problem, build_problem
 from host.gaits.result import TIE_TOL, Gait, OptimizeResult, rank, standing_still
@@ -67,6 +69,9 @@ def optimize(rewards: Rewards, task: str = "translate+x", top: int = 5, method: 
     res = OptimizeResult(objective.task.name, circuit_count(k), productive, best, ranked,
                          "enumerate" if use_enum else "milp", optimal, gap,
                          objective.describe(), [], se2_best, stats)
+    if res.moves and not (objective.risk or objective.per_second):  # the plain cost's
+        res.confidence = gait_confidence(rewards, objective.task, best.indices,
+                                         ranked[1].indices if len(ranked) > 1 else None)
     res.reasoning = _reasoning(res, k, cands, ranked)
     return res
 
@@ -223,6 +228,8 @@ def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> 
     elif len(ranked) > 1:
         lines.append(f"Runner-up {' -> '.join(ranked[1].states)} is {b.cost - ranked[1].cost:.4g}"
                      " behind.")
+    if res.confidence is not None:
+        lines.append(describe_confidence(res.confidence))
     if res.se2_best is not None and res.se2_best.indices != b.indices:
         lines.append(f"Composing the motions in SE(2) re-ranks the top {len(ranked)}: "
                      f"{' -> '.join(res.se2_best.states)} moves best per cycle "

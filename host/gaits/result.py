@@ -4,7 +4,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from host.gaits.confidence import GaitConfidence
 
 TIE_TOL = 1e-9  # costs this close (relative to max(1, |cost|)) are a tie
 
@@ -62,6 +65,9 @@ class OptimizeResult:
     reasoning: list[str] = field(default_factory=list)
     se2_best: Gait | None = None  # best of the ranked candidates by composed SE(2) motion
     stats: dict[str, Any] = field(default_factory=dict)
+    # the best gait's cost posterior from the learned std and n (host.gaits.confidence);
+    # None without them, for standing still, and with --risk or --per-second
+    confidence: GaitConfidence | None = None
 
     @property
     def moves(self) -> bool:
@@ -85,6 +91,7 @@ class OptimizeResult:
             # proven, the canonical order among the gaits of that cost not; null when
             # ties were not searched (optimal false, or --risk above K = 16)
             "tie_break_proven": None if proven is None else bool(proven),
+            "confidence": None if self.confidence is None else self.confidence.to_json(),
         }
 
 
