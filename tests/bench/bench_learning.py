@@ -81,16 +81,22 @@ def _motion_s(learner: Any) -> float:
                if t.get("kind") in ("learn", "move"))
 
 
-def _gaits(run_path: Any, tasks: list[str]) -> dict[str, list[str]]:
+def _results(run_path: Any, tasks: list[str]) -> dict[str, Any]:
     from host.gaits import optimize
     from host.rewards import load
 
     r = load(run_path / "rewards.json")
-    return {t: list(optimize(r, task=t).best.states or []) for t in tasks}
+    return {t: optimize(r, task=t) for t in tasks}
 
 
-def _show(gaits: dict[str, list[str]]) -> str:
-    return ", ".join(f"{t} {'-'.join(g) if g else 'still'}" for t, g in gaits.items())
+def _show(gaits: dict[str, list[str]], results: dict[str, Any] | None = None) -> str:
+    """'rotate- 00-01', with the gait's P(beats standing still) where it is not clear."""
+    def one(t: str, g: list[str]) -> str:
+        c = results[t].confidence if results else None
+        doubt = f" (P(beats still) {c.beats_still:.2f})" if c is not None and not c.clear else ""
+        return f"{t} {'-'.join(g) if g else 'still'}{doubt}"
+
+    return ", ".join(one(t, g) for t, g in gaits.items())
 
 
 def _adaptive_row(tmp: str, preset: str, tasks: list[str], confidence: float,
@@ -100,8 +106,10 @@ def _adaptive_row(tmp: str, preset: str, tasks: list[str], confidence: float,
         ad, awall, adev = _learn(emu, dev, tmp, f"adaptive-{i}", 20, {
             "confidence": confidence, "epsilon": eps, "tasks": tasks, "max_trials": None})
     n, na = _transitions(fixed), _transitions(ad)
-    gf, ga = _gaits(fixed.run.path, tasks), _gaits(ad.run.path, tasks)
-    same = "same gaits" if ga == gf else f"DIFFERENT gaits: {_show(ga)}"
+    rf, ra = _results(fixed.run.path, tasks), _results(ad.run.path, tasks)
+    gf = {t: list(r.best.states) for t, r in rf.items()}
+    ga = {t: list(r.best.states) for t, r in ra.items()}
+    same = "same gaits" if ga == gf else f"DIFFERENT gaits: {_show(ga, ra)}"
     p = ad.planner
     conf = ", ".join(f"{t} {c:.3f}" for t, c in (p.confidence or {}).items())
     claim = "claims" if p.confident else "does NOT claim"
@@ -109,7 +117,7 @@ def _adaptive_row(tmp: str, preset: str, tasks: list[str], confidence: float,
     return (f"adaptive vs 20 fixed rounds on the emulator: {preset}, {','.join(tasks)}, {stop}",
             f"adaptive {na} transitions ({na / n:.0%} of fixed), {adev:.0f} s device, "
             f"{awall:.1f} s wall; {same}; {claim} {confidence:g}: {conf}",
-            f"fixed 20 rounds: {n} transitions, {fdev:.0f} s device; {_show(gf)}")
+            f"fixed 20 rounds: {n} transitions, {fdev:.0f} s device; {_show(gf, rf)}")
 
 
 def run() -> list[Figure]:
