@@ -32,6 +32,7 @@ class FakeDevice:
         self.answer = answer
         self.garbage_every = garbage_every
         self.lose_replies = lose_replies  # execute, but do not send, the next N replies
+        self.lose_of: str | None = None  # only replies to this request (None: any)
         self.seqs: list[tuple[str, int]] = []
         self.info_overrides = info or {}
         self.symlink = symlink
@@ -45,6 +46,7 @@ class FakeDevice:
         self.state = 0xFF
         self.motion_commands = 0
         self.duplicates = 0
+        self.duplicate_names: list[str] = []  # the request of each duplicate, in order
         self.received: list[str] = []
         self._stop = threading.Event()
         self._unplugged = False
@@ -135,10 +137,16 @@ class FakeDevice:
     def _reply(self, f: Any, name: str, fields: dict[str, Any], flags: int = RESP) -> None:
         wire = protocol.encode_frame(name, fields, f.seq, flags)
         self._last = (f.seq, f.msg_id, wire)
-        if self.lose_replies > 0:
-            self.lose_replies -= 1
+        if self._lose(f):
             return
         self._write(wire)
+
+    def _lose(self, f: Any) -> bool:
+        """Whether this reply to ``f`` is to be lost (and one fewer after it)."""
+        if self.lose_replies > 0 and self.lose_of in (None, f.name):
+            self.lose_replies -= 1
+            return True
+        return False
 
     def _nack(self, f: Any, code: str, field: int = 0xFF, detail: int = 0) -> None:
         c = protocol.SCHEMA.errors[code].code
@@ -154,9 +162,8 @@ class FakeDevice:
             return
         if self._last and self._last[0] == f.seq and self._last[1] == f.msg_id:
             self.duplicates += 1
-            if self.lose_replies > 0:
-                self.lose_replies -= 1
-            else:
+            self.duplicate_names.append(f.name)
+            if not self._lose(f):
                 self._write(self._last[2])
             return
         getattr(self, "_on_" + f.name.lower(), self._on_other)(f)

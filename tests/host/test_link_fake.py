@@ -23,17 +23,22 @@ from tests.host.fakedev import FakeDevice
 
 def test_retry_uses_the_same_seq_and_executes_once() -> None:
     with FakeDevice(speed=20, lose_replies=0) as fd, Device.open(fd.path) as dev:
-        fd.lose_replies = 2  # the next request runs, but its first two replies are lost
+        # SET_STATE runs, but its first two replies are lost (only its: the link's
+        # background clock PINGs must not take one of them)
+        fd.lose_of = "SET_STATE"
+        fd.lose_replies = 2
         tr = dev.set_state("10")
         assert tr.ok and tr.to_state == "10"
         assert fd.motion_commands == 1
         # two lost replies make two retries at least; a loaded machine can delay the
-        # third reply past the timeout and make one more (seen once in CI-like runs):
+        # third reply past the timeout and make one more (seen in CI-like runs, as are
+        # background PINGs retried late, hence the duplicates counted per request):
         # every try is the same seq, and only the first one runs
         seqs = [s for n, s in fd.seqs if n == "SET_STATE"]
-        assert fd.duplicates >= 2 and len(seqs) == fd.duplicates + 1
+        dups = fd.duplicate_names.count("SET_STATE")
+        assert dups >= 2 and len(seqs) == dups + 1
         assert len(set(seqs)) == 1
-        assert dev.link.counters["retries"] >= fd.duplicates
+        assert dev.link.counters["retries"] >= dups
 
 
 def test_a_silent_port_gives_one_clear_error_quickly() -> None:
