@@ -471,9 +471,18 @@ class Device:
             capabilities=bit_names("capability", f["capabilities"]),
             device_time_s=f["device_us"] / 1e6, port=self.link.port_name)
 
-    def _sync_clock(self, n: int = 3, spacing_s: float = 0.012) -> None:
-        """A few PINGs spread over some host milliseconds, so the clock rate is known."""
-        for i in range(n):
+    def _sync_clock(self, n: int = 4, spacing_s: float = 0.025, most: int = 10) -> None:
+        """``n`` PINGs ``spacing_s`` apart, so the clock rate is known, and up to ``most``
+        while it is not (the link keeps only answers whose round trip is near the
+        shortest so far: on a busy host the first few may all be loose). With HELLO's
+        answer that makes five samples, enough for the fit to drop one whose midpoint
+        is off (HELLO's round trip is often the longest). Measured against the fake
+        device on a pty: 3 PINGs 12 ms apart left the rate unknown after 6 of 20 opens
+        at 1x and 10-50 % off after some at 20x; 4 PINGs 25 ms apart (80 ms more per
+        open) none unknown in 40 opens at 1x, at most 3 % off in 80 at 20x."""
+        for i in range(most):
+            if i >= n and self.link.clock.rate_known:
+                return
             if i:
                 time.sleep(spacing_s)
             self.ping()
