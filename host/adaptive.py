@@ -112,9 +112,14 @@ seeds (±0.9-1.2% correct, ±30 trials): allocating by tracking the circulation 
 minimises the delta-method variance of every challenger (worse, 941 on 40 seeds), a
 delta-method gain, kink weights 0.5 and 2, replanning every trial (fewer trials, but
 94.5% correct), a Student-t posterior, a 100-trial burn-in, a geometric schedule of
-stop checks, the most probable gait as the leader (97.3% / 463). Only the differing
-arcs (returns 10->01) never reach 0.95: gaits through a shared arc sampled once (e.g.
-00,10,11 through 10->11) stay plausible.
+stop checks, the most probable gait as the leader (97.3% / 463). Per-transition
+noise variances (each transition's own sum of squares plus the pooled variance with
+4 or 16 pseudo-degrees of freedom), for robots whose transitions differ in noise like
+the emulator's: on the bench's equal noise 97.5% / 707 and 96.8% / 693 trials against
+96.5% / 628 pooled (400 seeds); on the emulator's i-shape (translate+x, default stop) no
+claim within 240 trials either way, and the midline-S rotate tasks stayed unclaimed.
+Only the differing arcs (returns 10->01) never reach 0.95: gaits through a shared arc
+sampled once (e.g. 00,10,11 through 10->11) stay plausible.
 """
 
 from __future__ import annotations
