@@ -14,7 +14,6 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from host.gaits.confidence import CLEAR
 from host.rewards import Rewards
 
 KEYS = ("preset", "surface", "seed", "rewards", "gaits", "executed", "trials", "wall_s",
@@ -89,7 +88,7 @@ def report_markdown(rep: dict[str, Any], meta: dict[str, Any], plots: list[Path]
             how += f" (gap {g.get('gap')})"
         conf = g.get("confidence")
         p = "-" if not conf else f"{conf['p_beats_still']:.3f}" + \
-            ("" if conf["p_beats_still"] >= CLEAR else " (not clear)")
+            ("" if conf["clear"] else " (not clear)")
         out.append(f"| {task} | {gait} | {b['cost']:+.2f} | {b['J']['x']:+.2f} | "
                    f"{b['J']['y']:+.2f} | {b['J']['theta']:+.2f} | {p} | {how} |")
     out += ["", "## Predicted against measured, per cycle", "",

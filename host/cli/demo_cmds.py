@@ -23,7 +23,6 @@ from rich.console import Console
 from rich.table import Table
 
 from host.errors import UsageError
-from host.gaits.confidence import CLEAR
 from host.learning.rundir import RunDir
 
 TASKS = ("translate+x", "rotate+", "rotate-")
@@ -241,7 +240,7 @@ def summary_table(rep: dict[str, Any], run_dir: Path) -> Table:
         states = g["best"]["states"]
         gait = "→".join([*states, states[0]]) if states else "standing still"
         conf = g.get("confidence")
-        if conf and conf["p_beats_still"] < CLEAR:
+        if conf and not conf["clear"]:
             gait += f"\n(not clear: P {conf['p_beats_still']:.2f})"
         e = rep["executed"].get(task)
         if e is None:

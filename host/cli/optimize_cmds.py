@@ -44,7 +44,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "ran out after the cost was proven; null where ties were not searched: "
                    "the cost not proven (optimal false), or --risk above K = 16), and "
                    "confidence: the best gait's cost posterior from the file's std and n "
-                   "(sd, p_beats_still, p_beats_runner_up, min_trials; null without them)")
+                   "(sd, p_beats_still, p_beats_runner_up, min_trials, clear: p_beats_still >= "
+                   "0.95; null without them)")
     p.add_argument("--method", default="auto", choices=METHODS,
                    help="auto (enumerate up to K = 8, else MILP), enumerate, milp")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",

@@ -10,7 +10,8 @@ P(it beats the runner-up), |J| kinks included (a delta-method sd would miss them
 
 Where it matters: a task no gait serves well. On the demo's midline-S robot the best
 rotate- gait is predicted to turn -0.01 degrees per cycle and its cost, 0.003, is within
-the noise of 0 (P about 0.5): ranking by the means alone would call it a gait.
+the noise of 0: P(it beats standing still) is about 0.15, since noise on the J_x and
+J_y near 0 only adds to |J_x| + |J_y|. Ranking by the means alone would call it a gait.
 """
 
 from __future__ import annotations
@@ -39,9 +40,10 @@ class GaitConfidence:
     def clear(self) -> bool:
         return self.beats_still >= CLEAR
 
-    def to_json(self) -> dict[str, float | int | None]:
+    def to_json(self) -> dict[str, float | int | bool | None]:
         return {"sd": self.sd, "p_beats_still": self.beats_still,
-                "p_beats_runner_up": self.beats_runner_up, "min_trials": self.min_n}
+                "p_beats_runner_up": self.beats_runner_up, "min_trials": self.min_n,
+                "clear": self.clear}
 
 
 def gait_confidence(rewards: Rewards, task: Task, best: tuple[int, ...],

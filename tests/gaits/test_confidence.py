@@ -158,6 +158,7 @@ def test_cli_marks_an_unclear_gait(tmp_path: Path, capsys) -> None:
     assert main(["optimize", str(f), "--json"]) == 0
     d = json.loads(capsys.readouterr().out)
     assert d["confidence"]["p_beats_still"] < CLEAR and d["confidence"]["min_trials"] == 20
+    assert d["confidence"]["clear"] is False
 
 
 @pytest.mark.parametrize("tx, mark", [(3.0, False), (0.02, True)])
