@@ -599,7 +599,11 @@ class Device:
         """Wait for a matching event; poll STATUS when the line is quiet, so a lost event
         ends the wait as soon as the device is no longer ``busy_mode``. None then."""
         clock = self.link.clock
-        deadline = clock.now() + timeout_s
+        # the deadline on the device's own clock, as the check below reads it: the model
+        # (clock.now()) can lag an emulator whose pace changes (measured in the demo: 5 s
+        # of device time behind, its rate 15 against the device's 20-32, which ended a
+        # transition's wait at once in 3 of 11 runs)
+        deadline = self._device_now() + timeout_s
         while True:
             chunk = max(clock.host_seconds(0.25), 0.02)
             ev = sub.get(timeout=chunk)

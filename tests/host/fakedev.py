@@ -45,6 +45,8 @@ class FakeDevice:
         self.config: dict[tuple[int, int], float] = {}
         self.state = 0xFF
         self.motion_commands = 0
+        self.transition_s = 0.05  # device seconds a SET_STATE's transition takes
+        self._busy_until_us = 0  # STATUS says "transition" until then
         self.duplicates = 0
         self.duplicate_names: list[str] = []  # the request of each duplicate, in order
         self.received: list[str] = []
@@ -83,6 +85,11 @@ class FakeDevice:
 
     def device_us(self) -> int:
         return int((time.monotonic() - self._t0) * self.speed * 1e6)
+
+    def jump(self, seconds: float) -> None:
+        """Move the device clock ``seconds`` ahead at once (an emulator whose pace
+        changed): the host's clock model lags it until it has new samples."""
+        self._t0 -= seconds / self.speed
 
     def close(self) -> None:
         self._stop.set()
@@ -187,7 +194,8 @@ class FakeDevice:
 
     def _on_get_status(self, f: Any) -> None:
         fields = {n: 0 for n in protocol.SCHEMA.messages["STATUS"].field_names}
-        fields.update(mode=0, state=self.state, target=0xFF, calibrated=1,
+        busy = self.device_us() < self._busy_until_us
+        fields.update(mode=1 if busy else 0, state=self.state, target=0xFF, calibrated=1,
                       t_ms=(self.device_us() // 1000) & 0xFFFFFFFF,
                       rx_duplicates=self.duplicates, motion_commands=self.motion_commands)
         self._reply(f, "STATUS", fields)
@@ -212,7 +220,9 @@ class FakeDevice:
         self.motion_commands += 1
         self._reply(f, "ACK", {"request_id": f.msg_id})
         frm, self.state = self.state, target
-        self._event(0.05, "TRANSITION_DONE", {
-            "from_state": frm, "to_state": target, "result": 0, "duration_ms": 50,
-            "t_ms": (self.device_us() // 1000 + 50) & 0xFFFFFFFF, "gait_step": 0xFFFF,
+        ms = round(self.transition_s * 1000)
+        self._busy_until_us = self.device_us() + ms * 1000
+        self._event(self.transition_s, "TRANSITION_DONE", {
+            "from_state": frm, "to_state": target, "result": 0, "duration_ms": ms,
+            "t_ms": (self.device_us() // 1000 + ms) & 0xFFFFFFFF, "gait_step": 0xFFFF,
             "psi_cdeg": [1200, -300]})

@@ -41,6 +41,26 @@ def test_retry_uses_the_same_seq_and_executes_once() -> None:
         assert dev.link.counters["retries"] >= dups
 
 
+def test_a_transition_wait_goes_by_the_device_clock_when_the_model_lags() -> None:
+    # the device clock jumps 10 s ahead of the host's model (an emulator's pace can
+    # change: the demo measured its model 5 s behind), then a transition takes 1 s:
+    # the 3 s wait is 3 s on the device's clock, not 3 s past the model's lagging now
+    with FakeDevice(speed=1.0) as fd, Device.open(fd.path) as dev:
+        fd.transition_s = 1.0
+        fd.jump(10.0)
+        t0 = time.monotonic()
+        tr = dev.set_state("10", timeout_s=3.0)
+        assert tr.ok and tr.to_state == "10"
+        assert time.monotonic() - t0 >= 0.9  # it waited for the transition's event
+
+
+def test_a_transition_that_outlasts_its_wait_is_reported() -> None:
+    with FakeDevice(speed=1.0) as fd, Device.open(fd.path) as dev:
+        fd.transition_s = 5.0
+        with pytest.raises(DeviceError, match="still transition after 1.0 s"):
+            dev.set_state("10", timeout_s=1.0)
+
+
 def test_a_silent_port_gives_one_clear_error_quickly() -> None:
     with FakeDevice(answer=False) as fd:
         t0 = time.monotonic()
