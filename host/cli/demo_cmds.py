@@ -241,7 +241,7 @@ def summary_table(rep: dict[str, Any], run_dir: Path) -> Table:
         gait = "→".join([*states, states[0]]) if states else "standing still"
         conf = g.get("confidence")
         if conf and not conf["clear"]:
-            gait += f"\n(not clear: P {conf['p_beats_still']:.2f})"
+            gait += f"\nnot clear: P(beats\nstill) = {conf['p_beats_still']:.2f}"
         e = rep["executed"].get(task)
         if e is None:
             t.add_row(task, gait, "-", "-", "-")
