@@ -602,7 +602,7 @@ class Device:
         # the deadline on the device's own clock, as the check below reads it: the model
         # (clock.now()) can lag an emulator whose pace changes (measured in the demo: 5 s
         # of device time behind, its rate 15 against the device's 20-32, which ended a
-        # transition's wait at once in 3 of 11 runs)
+        # transition's wait at once in 3 of about 23 runs; none of 20 since)
         deadline = self._device_now() + timeout_s
         while True:
             chunk = max(clock.host_seconds(0.25), 0.02)

@@ -47,7 +47,6 @@ class FakeDevice:
         self.motion_commands = 0
         self.transition_s = 0.05  # device seconds a SET_STATE's transition takes
         self._busy_until_us = 0  # STATUS says "transition" until then
-        self.duplicates = 0
         self.duplicate_names: list[str] = []  # the request of each duplicate, in order
         self.received: list[str] = []
         self._stop = threading.Event()
@@ -85,6 +84,11 @@ class FakeDevice:
 
     def device_us(self) -> int:
         return int((time.monotonic() - self._t0) * self.speed * 1e6)
+
+    @property
+    def duplicates(self) -> int:
+        """Requests received again (same seq and id as the last reply), of any kind."""
+        return len(self.duplicate_names)
 
     def jump(self, seconds: float) -> None:
         """Move the device clock ``seconds`` ahead at once (an emulator whose pace
@@ -168,7 +172,6 @@ class FakeDevice:
         if f.name == "HEARTBEAT":
             return
         if self._last and self._last[0] == f.seq and self._last[1] == f.msg_id:
-            self.duplicates += 1
             self.duplicate_names.append(f.name)
             if not self._lose(f):
                 self._write(self._last[2])
