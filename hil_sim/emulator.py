@@ -155,6 +155,12 @@ class Emulator:
         with self._runner.lock:
             return self._core.now_s() if self._core else 0.0
 
+    @property
+    def stalls(self) -> int:
+        """Times the loop fell behind its pace by more than the pacer's slack (a busy
+        machine) and moved its device-to-wall mapping forward instead of bursting."""
+        return self._runner.pacer.stalls
+
     def inject(self, kind: str, **params: Any) -> None:
         self._check_running()
         self._runner.inject(kind, **params)

@@ -45,10 +45,19 @@ def test_clock_model_tracks_the_emulator(dev: Device, emulator) -> None:
     assert dev.link.clock.rate == pytest.approx(pace, rel=0.15), (pace, emulator.speed)
     # the model, read just before and just after the emulator's own clock, brackets it
     # (give or take 10 ms of wall time: the emulator steps 20 ticks at a time, and
-    # catches up after a stall of the busy machine)
-    dev.ping()
-    before, truth, after = dev.device_time(), emulator.device_time(), dev.device_time()
+    # catches up after a short stall of the busy machine). A longer stall moves the
+    # emulator's pace back (emulator.stalls counts them): the model then runs ahead of
+    # it, so a reading with a stall in it is taken again (at most 5 tries)
     tol = 0.01 * emulator.speed
+    for _ in range(5):
+        stalls = emulator.stalls
+        dev.ping()
+        before, truth, after = dev.device_time(), emulator.device_time(), dev.device_time()
+        time.sleep(0.02)  # the loop notices a stall when it next paces: let it run
+        if emulator.stalls == stalls:
+            break
+    else:
+        pytest.fail("the emulator stalled during each of 5 readings: the machine is too busy")
     assert before - tol <= truth <= after + tol, (before, truth, after)
     t0 = emulator.device_time()
     dev.wait_device(1.0)
