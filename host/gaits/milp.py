@@ -139,7 +139,12 @@ default took 10.5 and 11.3 s in the same session): lazy cuts without the MTZ row
 separation before it 11.3 s; the heuristic without kicks 11.7 and 12.7 s (seeds 0-11:
 the optimum on 6 of 12 in 0.1 s without kicks, on 8 of 12 in 0.25-0.31 s with them).
 At K = 32 seed 0 phase two is one probe: with 0 -> 11 fixed, is there a circuit of cost
-300 whose third state is below 23? Refuting that took 5.4 s of its 6.1 s.
+300 whose third state is below 23? Refuting that took 5.4 s of its 6.1 s. With two
+workers the probes go two at a time (each assumes no to those before it): K = 32 seeds
+2-3 phase two 2.9/1.5 -> 1.7/0.9 s, seed 0 unchanged, since its one long probe is the
+whole of it. Splitting a position's smaller states into two probes, side by side, left
+it as long (seeds 0/2/3 phase two 5.3/1.7/0.9 -> 6.2/2.4/1.1 s): the half that holds the
+hard part is as hard as the whole.
 
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
@@ -155,6 +160,7 @@ import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import scipy.sparse as sp
@@ -166,6 +172,7 @@ from host.gaits.circuits import arcs_of, canonical
 from host.gaits.heuristic import best_ratio_circuits
 from host.gaits.narrowing import floor_solve, narrowed_solve
 from host.gaits.objective import Problem
+from host.gaits.parallel import Pool, Task, first_decisive
 from host.gaits.result import TIE_TOL, ties
 
 EPS = 1e-6
@@ -511,6 +518,37 @@ class CycleModel:
             cycles, added = self.separate_integer(res.x)
             if added == 0 or time.perf_counter() >= deadline:
                 return res, cycles
+
+    def narrowed_state(self) -> dict[str, Any]:
+        """What a narrowing leaves in the model for the solves after it (``adopt``)."""
+        return {"lb_fix": dict(self.lb_fix), "ub_fix": dict(self.ub_fix),
+                "extra": list(self.extra), "cuts": list(self.cuts),
+                "cut_keys": set(self.cut_keys), "narrowing": self.narrowing,
+                "upper": self.upper, "levels": self.levels}
+
+    def adopt(self, state: dict[str, Any]) -> None:
+        """Take over a ``narrowed_state`` (from a pool's child)."""
+        for name, value in state.items():
+            setattr(self, name, value)
+
+    def ask(self, pool: Pool, question: Callable[[], Any]) -> Task:
+        """``question()`` (solves of this model) as one of ``pool``'s, on a copy of the
+        model as it is now: the caller may change the model once this returns."""
+        def run() -> tuple[Any, int, int, float | None]:
+            s0, l0 = self.solves, self.lp_solves
+            value = question()
+            return value, self.solves - s0, self.lp_solves - l0, self.dual_bound
+
+        return pool.submit(run)
+
+    def answer(self, task: Task) -> Any:
+        """The answer of a question put with ``ask``, its solves counted here."""
+        value, solves, lp_solves, dual_bound = task.result()
+        if task.pid is not None:  # a child's copy counted them (inline: this model did)
+            self.solves += solves
+            self.lp_solves += lp_solves
+            self.dual_bound = dual_bound
+        return value
 
     def exact_objective(self, c: np.ndarray, v: np.ndarray) -> float:
         """The maximisation value of c at solution v with the arcs rounded and t = |J|
@@ -933,16 +971,19 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
                        deadline: float):
     """Phase two by probing: the least (length, root, second state) among the circuits of
     cyc's proven optimal cost C, one question at a time, each a solve of the cost itself
-    (cost row C, so the first circuit found ends it) under a few fixed bounds: a circuit
-    of cost C that is shorter? (repeated while one is found) with a smaller root? then,
-    position by position up to PROBE_DEPTH + 1, the first states of the best one fixed:
-    with a smaller state at this position (every arc from the state before to one at or
-    above the best one's fixed to 0)? The LP with the cuts so far answers many of these
-    without a solve. Then the tie check: another circuit of cost C with those first
-    states? None: the best one is the first in the canonical order (``model.unique``).
-    One (a tie, kept in ``model.probe_ties`` unless it comes first): probe PROBE_DEPTH
-    positions further and check again. Returns like ``best_cycle`` (proven: the cost is;
-    status "order_limit" when the time ran out before the order was)."""
+    (cutoff C) under a few fixed bounds: a circuit of cost C that is shorter? (asked
+    again while one is found) with a smaller root? then, position by position up to
+    PROBE_DEPTH + 1, the first states of the best one fixed: with a smaller state at
+    this position (every arc from the state before to one at or above the best one's
+    fixed to 0)? The LP with the cuts so far answers many of these without a solve. Then
+    the tie check: another circuit of cost C with those first states? None: the best one
+    is the first in the canonical order (``model.unique``). One (a tie, kept in
+    ``model.probe_ties`` unless it comes first): probe PROBE_DEPTH positions further and
+    check again. Each question assumes no to the ones before it (the usual answer), so
+    they go to the pool two at a time (``host.gaits.parallel``); a yes makes the ones
+    after it moot, and they are asked again from the new best. Returns like
+    ``best_cycle`` (proven: the cost is; status "order_limit" when the time ran out
+    before the order was)."""
     p, k = model.p, model.k
     cost = exact_value(p, cyc)
     base = len(model.extra)
@@ -950,83 +991,94 @@ def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
     model.add_row(-c, cost - 0.5, np.inf)  # for the LP screen (the solves: a cutoff)
     length = model.length_row()
     best, proven = canonical(cyc), True
+    stage, depth, limit = "shorter", 0, PROBE_DEPTH  # positions up to depth are proven
+    seen: list[tuple[int, ...]] = []
 
-    def probe(rows, lb, ub, screen=False):
-        nonlocal proven
-        n0 = len(model.extra)
-        keep = (dict(model.lb_fix), dict(model.ub_fix))
-        for row, lo, hi in rows:
-            model.add_row(row, lo, hi)
-        model.lb_fix.update(lb)
-        model.ub_fix.update(ub)
-        try:
-            if screen and model.solve_lp(c).x is None:
-                return None
-            res, cycles = model.solve_mip(c, deadline, cost - 0.5, exact=True,
-                                          options=LEX_OPTIONS)
-        finally:
-            del model.extra[n0:]
-            model.lb_fix, model.ub_fix = keep
+    def ask(screen: bool) -> tuple[tuple[int, ...] | None, bool]:
+        """(a circuit of cost C under the model's bounds now, or None; proven)"""
+        if screen and model.solve_lp(c).x is None:
+            return None, True
+        res, cycles = model.solve_mip(c, deadline, cost - 0.5, exact=True,
+                                      options=LEX_OPTIONS)
         if res.x is None or len(cycles) != 1:
-            proven = proven and res.status == 2
-            return None
-        return canonical(cycles[0])
+            return None, res.status == 2
+        return canonical(cycles[0]), True
 
-    try:
-        while len(best) > 2 and proven:  # shorter
-            x = probe([(length, -np.inf, len(best) - 1)], {}, {})
-            if x is None:
-                break
-            best = x
+    def question(rows, lb, ub, goods=(), screen=False) -> Callable[[], Task]:
+        def put() -> Task:
+            n0 = len(model.extra)
+            keep = (dict(model.lb_fix), dict(model.ub_fix))
+            for t in goods:
+                model.no_good(t)
+            for row, lo, hi in rows:
+                model.add_row(row, lo, hi)
+            model.lb_fix.update(lb)
+            model.ub_fix.update(ub)
+            try:
+                return model.ask(pool, lambda: ask(screen))
+            finally:
+                del model.extra[n0:]
+                model.lb_fix, model.ub_fix = keep
+        return put
+
+    def questions() -> list[tuple[str, int, Callable[[], Task]]]:
+        """(kind, position, put) of every question from here on, in order."""
+        qs = []
+        if stage == "shorter" and len(best) > 2:
+            qs.append(("shorter", 0, question([(length, -np.inf, len(best) - 1)], {}, {})))
         same_length = [(length, len(best), len(best))]
-        while best[0] > 0 and proven:  # smaller root: a state below it on the circuit
-            x = probe(same_length, {}, {model.iz + q: 0.0 for q in range(best[0], k)})
-            if x is None:
-                break
-            best = x
+        if stage in ("shorter", "root") and best[0] > 0:  # a state below it on the circuit
+            qs.append(("root", 0, question(same_length, {},
+                                           {model.iz + q: 0.0 for q in range(best[0], k)})))
         r0 = best[0]
         fix = {model.iz + r0: 1.0}
         below = {model.iy + i: 0.0 for i in range(r0)}
-        depth, limit, seen = 0, PROBE_DEPTH, []
-        while proven:
-            for pos in range(depth + 1, min(limit, len(best) - 1) + 1):
+        last = min(limit, len(best) - 1)
+        for pos in range(1, last + 1):
+            if pos > depth and any(j not in best[:pos] for j in range(r0 + 1, best[pos])):
                 # one question per position: a circuit of cost C from best[pos - 1] to a
                 # state below best[pos] (every arc to a state at or above it fixed to 0)
-                while proven and any(j not in best[:pos] for j in range(r0 + 1, best[pos])):
-                    if time.perf_counter() > deadline:
-                        proven = False
-                        break
-                    prev = best[pos - 1]
-                    closed = {model.arc_index(prev, j): 0.0 for j in range(k)
-                              if j != prev and (j >= best[pos] or j <= r0)}
-                    x = probe(same_length, fix, {**below, **closed}, screen=True)
-                    if x is None:
-                        break
-                    best = x  # the same first pos states, a smaller one at pos: ask again
-                if not proven:
-                    break
-                fix[model.arc_index(best[pos - 1], best[pos])] = 1.0
-                depth = pos
-            if not proven or depth >= len(best) - 1:
-                model.unique = proven  # every state proven: nothing else is this circuit
-                break
+                prev = best[pos - 1]
+                closed = {model.arc_index(prev, j): 0.0 for j in range(k)
+                          if j != prev and (j >= best[pos] or j <= r0)}
+                qs.append(("pos", pos, question(same_length, dict(fix), {**below, **closed},
+                                                screen=True)))
+            fix[model.arc_index(best[pos - 1], best[pos])] = 1.0
+        if last < len(best) - 1:
             # the tie check: another circuit of cost C with these first states? If none,
             # best is the first in the canonical order; else probe PROBE_DEPTH further
-            model.progress(f"cost {cost:g}, the tie-break: the first {depth + 1} states "
-                           "proven, any tie with them?")
-            n0 = len(model.extra)
-            for t in (best, *seen):
-                model.no_good(t)
-            try:
-                x = probe(same_length, fix, below, screen=True)
-            finally:
-                del model.extra[n0:]
-            if x is None:
-                model.unique = proven
-                break
-            best, x = min(best, x), max(best, x)  # same length and first states
-            seen.append(x)
-            limit = depth + PROBE_DEPTH
+            qs.append(("tie", last, question(same_length, fix, below, goods=(best, *seen),
+                                             screen=True)))
+        return qs
+
+    try:
+        with Pool() as pool:
+            while True:
+                if time.perf_counter() > deadline:
+                    proven = False
+                    break
+                qs = questions()
+                if stage == "pos" and qs and qs[0][0] == "tie":
+                    model.progress(f"cost {cost:g}, the tie-break: the first {qs[0][1] + 1} "
+                                   "states proven, any tie with them?")
+                hit = first_decisive(pool, [q[2] for q in qs],
+                                     lambda a: a[0] is not None or not a[1], model.answer)
+                if hit is None:  # no to every one: best is first in the canonical order
+                    break
+                i, (x, ok) = hit
+                if x is None:  # the time ran out (ok is False)
+                    proven = False
+                    break
+                kind, pos, _ = qs[i]
+                if kind == "tie":  # same length and first states
+                    best, x = min(best, x), max(best, x)
+                    seen.append(x)
+                    depth, limit = pos, pos + PROBE_DEPTH
+                else:  # the same first states before pos, a smaller one at pos: ask again
+                    best = x
+                    depth = pos - 1 if kind == "pos" else 0
+                stage = kind if kind != "tie" else "pos"
+        model.unique = proven
         model.probe_ties = [t for t in seen if t != best] if model.unique else []
     finally:
         del model.extra[base:]

@@ -33,6 +33,16 @@ of that cost, so phase two (the tie-break) keeps them.
   8.3/4.6/1.7 s. At K = 64 it was no better than levels alone, and with them slower
   (seeds 0-7: 8.6/4.9/1.2/43/24/18/4.6/0.8 s).
 
+* **Two at once** (``host.gaits.parallel``, two workers): the levels two at a time, the
+  lower one's question holding the upper one's (fewer arcs fixed), so whichever
+  finds a circuit first has the optimum, and an empty lower level refutes the one
+  above too; phase two then keeps the fixings of the cost found. K = 64 seed 3, phase
+  one 93 -> 50-61 s (level 629's refutation, 23-29 s, beside level 627's circuit, 21 s;
+  level 628 alone took 67-70 s), in all 155 -> 111-133 s. Between those bounds, the
+  Hamiltonian split and the levels race (``_race``): per seed either may be far
+  faster (K = 32 seeds 0-7, one worker each, CPU s: split 12.2/3.4/6.5/5.3/31.9/10.8/
+  8.8/10.0, levels 25.9/4.8/3.3/1.7/51.3/9.1/10.7/14.8; the race 13.5/3.7/3.1/2.1/29.6/
+  7.6/11.7/10.6, 81.8 s in all against 88.9 s for the split alone).
 * **Non-integral costs** (learned rewards are means, real numbers; one phase, no unit
   grid): the levels are L = B - unit·g for g in REAL_GAPS, unit a fifth of the median
   |arc value|, each solve the best circuit of cost >= L (cutoff L), from K = 48; and the
@@ -72,6 +82,7 @@ import scipy.sparse as sp
 from scipy.optimize import linprog
 
 from host.gaits.heuristic import best_circuit
+from host.gaits.parallel import Pool, Task
 
 if TYPE_CHECKING:
     from host.gaits.milp import CycleModel
@@ -85,10 +96,12 @@ REAL_GAPS = (1, 2, 3, 4, 6, 8, 12, 16)
 NEXT_GAPS = (0.25, 0.5, 1, 2, 3, 4, 8, 16)  # below the last of --top N found
 REAL_LEVELS = True  # off: non-integral costs are solved plain (the bench's comparison)
 HAM_MARGIN = 1.0  # the split only when the other circuits' LP bound is this far below
+RACE = True  # with two workers, the split and the levels side by side (off: the split)
 # of a time limit, the share (at most RESERVE_S) kept for a heuristic circuit in case the
 # narrowed solves find none in time (a level's proof can take longer than the limit, and
 # an unproven answer with its gap beats no answer)
 RESERVE_SHARE, RESERVE_S = 0.2, 2.0
+HEURISTIC_MIN_S = 0.1  # the least time the heuristic gets, even past the time limit
 FLOOR_MARGIN = 1e-4  # floor_solve's cutoff below its floor, relative to max(1, |floor|)
 
 
@@ -138,7 +151,7 @@ def narrowed_solve(model: CycleModel, c: np.ndarray, deadline: float,
     elif model.k >= LEVELS_MIN_K:
         out = _levels(model, c, inner, restore)
     elif model.k >= HAM_MIN_K:
-        out = _hamiltonian_split(model, c, inner, restore, cost_of)
+        out = _race(model, c, inner, restore, cost_of)
     if out is None:
         restore()
         model.narrowing = "none"
@@ -202,8 +215,12 @@ def _heuristic_incumbent(model: CycleModel, res, deadline: float,
     ``model.upper``, the narrowing's bound on every circuit, which proves it (status 0;
     K = 64 with x = 1 on every arc: HiGHS found no circuit of the LP bound's cost 64 in
     120 s, the heuristic one at once). K = 32 seed 4 at --time-limit 2: HiGHS's circuit
-    of cost 284, the heuristic's 296 (the optimum is 296)."""
+    of cost 284, the heuristic's 296 (the optimum is 296). The search gets at least
+    HEURISTIC_MIN_S, past the deadline if need be: with none left (a loaded machine, K =
+    64 seed 3 at --time-limit 1) its unsearched start cost -457, after 0.01 s 65, after
+    0.05 s 621, as much as it finds with no limit."""
     p = model.p
+    deadline = max(deadline, time.perf_counter() + HEURISTIC_MIN_S)
     hc, _, pool = best_circuit(p.T, p.task.a, p.task.b, deadline=deadline)
     for cyc in [hc, *pool]:
         v = solution_of(model, cyc)
@@ -266,6 +283,10 @@ def level_unit(model: CycleModel, c: np.ndarray) -> float:
 
 def _levels(model: CycleModel, c: np.ndarray, deadline: float,
             restore: Callable[[], None], integral: bool = True):
+    """Level by level from the LP bound down, two levels at a time on two cores
+    (``host.gaits.parallel``): level L's question holds level L - 1's, since its arcs
+    fixed are fewer, so the lower one's circuit is the optimum whichever finishes first,
+    and an empty lower level refutes the one above it too."""
     duals = root_duals(model, c)
     if duals is None:
         return None  # the plain solve says why (infeasible, or the LP failed)
@@ -277,18 +298,97 @@ def _levels(model: CycleModel, c: np.ndarray, deadline: float,
     # the next of --top N costs at most the last one found: the levels start there
     top = bound if model.ceiling is None else min(bound, model.ceiling + tol)
     gaps = REAL_GAPS if model.ceiling is None else NEXT_GAPS
-    for cutoff, least, upper in level_plan(top, integral, unit, gaps):
+    plan = level_plan(top, integral, unit, gaps)
+
+    def narrow(least: float) -> np.ndarray:
         restore()
-        out = fix_arcs(model, x, red > bound - least + tol)
+        return fix_arcs(model, x, red > bound - least + tol)
+
+    def launch(n: int) -> Task:
+        out = narrow(plan[n][1])
         model.levels += 1
-        model.upper = upper  # every level above was refuted
-        model.progress(f"is there a circuit of cost >= {least:.6g}? (LP bound {bound:.2f}, "
-                       f"{len(out)} of {model.na} arcs fixed)")
-        res, cycles = model.solve_mip(c, deadline, cutoff, exact=True)
-        if res.x is not None or res.status != 2:
-            return res, cycles  # the optimum (proven when status 0), or the time ran out
-    restore()
-    return None
+        model.progress(f"is there a circuit of cost >= {plan[n][1]:.6g}? (LP bound "
+                       f"{bound:.2f}, {len(out)} of {model.na} arcs fixed)")
+        try:
+            return model.ask(pool, lambda: model.solve_mip(c, deadline, plan[n][0],
+                                                           exact=True))
+        finally:
+            restore()
+
+    running: dict[int, Task] = {}
+    refuted = -1  # every level up to this one has no circuit
+    nxt = 0
+    with Pool() as pool:
+        while True:
+            while nxt < len(plan) and len(running) < pool.workers:
+                running[nxt] = launch(nxt)
+                nxt += 1
+            if not running:
+                restore()
+                return None  # every level refuted: the plain solve below them
+            t = pool.wait(running.values())
+            n = next(i for i, task in running.items() if task is t)
+            del running[n]
+            res, cycles = model.answer(t)
+            if res.x is not None or res.status != 2:
+                # the optimum (proven when status 0), or the time ran out: the levels
+                # above it that are still open bound it
+                for task in running.values():
+                    task.kill()
+                # phase two keeps the fixings of the cost found (a level above the one
+                # asked when that level's question finished first: fewer arcs free)
+                least = plan[n][1]
+                if res.x is not None and res.status == 0 and integral:
+                    least = max(least, round(model.exact_objective(c, res.x)))
+                narrow(least)
+                model.upper = plan[refuted + 1][2]
+                return res, cycles
+            refuted = max(refuted, n)
+            for i in [i for i in running if i < n]:  # refuted with it
+                running.pop(i).kill()
+
+
+def _race(model: CycleModel, c: np.ndarray, deadline: float,
+          restore: Callable[[], None], cost_of: Callable[[tuple[int, ...]], float]):
+    """With two workers, the Hamiltonian split and the levels side by side, each in a
+    child on its own copy of the model: the first proven answer wins, and the model
+    takes over the narrowing that gave it (its bounds and rows, for phase two). One
+    worker: the Hamiltonian split alone."""
+    with Pool() as pool:
+        if not pool.parallel or not RACE:
+            return _hamiltonian_split(model, c, deadline, restore, cost_of)
+        model.progress(f"the best circuit through all {model.k} states, and levels from "
+                       "the LP bound, side by side")
+
+        def way(narrowing: Callable[[], tuple | None]) -> Callable[[], tuple]:
+            def run() -> tuple:
+                model.progress = _quiet  # the parent's status line is not the child's
+                out = narrowing()
+                return (None if out is None else out[:2]), model.narrowed_state()
+            return run
+
+        tasks = {model.ask(pool, way(lambda: _hamiltonian_split(model, c, deadline, restore,
+                                                                  cost_of))): "hamiltonian",
+                 model.ask(pool, way(lambda: _levels(model, c, deadline, restore))): "levels"}
+        unproven = None
+        while tasks:
+            t = pool.wait(tasks)
+            del tasks[t]
+            out, state = model.answer(t)
+            if out is None:
+                continue  # that narrowing did not apply (or refuted all its levels)
+            if out[0].x is not None and out[0].status == 0:
+                model.adopt(state)
+                return out  # the other is killed as the pool closes
+            unproven = unproven or (out, state)  # the time ran out
+        if unproven is None:
+            return None
+        model.adopt(unproven[1])
+        return unproven[0]
+
+
+def _quiet(_: str) -> None:
+    pass
 
 
 def _hamiltonian_split(model: CycleModel, c: np.ndarray, deadline: float,

@@ -2,7 +2,8 @@
 
 * optimise K = 4 and K = 8 against the plain networkx enumerate-and-score loop;
 * the exact MILP at K = 16, 32, 64 (random integer matrices in [-10, 10]) against a
-  straightforward rooted-MTZ model in HiGHS, both measured here in this run;
+  straightforward rooted-MTZ model in HiGHS, both measured here in this run, and above
+  K = 16 against itself with one worker (no second core for its side-by-side questions);
 * real-valued rewards like learned means (the M-limb generator) at K = 32 and 64, with
   and without the non-integral levels.
 
@@ -11,7 +12,10 @@ Adaptive learning is in bench_adaptive.py.
 
 from __future__ import annotations
 
+import os
 import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 import networkx as nx
 
@@ -66,6 +70,20 @@ def _enumeration_rows() -> list[tuple[str, str, str]]:
 
 
 GOAL_S = {16: 1.0, 32: 5.0, 64: 30.0}  # issue #7
+
+
+@contextmanager
+def one_worker() -> Iterator[None]:
+    """The MILP's questions one at a time (no forked second worker)."""
+    old = os.environ.get("MANDUCA_SOLVE_WORKERS")
+    os.environ["MANDUCA_SOLVE_WORKERS"] = "1"
+    try:
+        yield
+    finally:
+        if old is None:
+            del os.environ["MANDUCA_SOLVE_WORKERS"]
+        else:
+            os.environ["MANDUCA_SOLVE_WORKERS"] = old
 
 
 def _baseline(p, k: int) -> str:
@@ -134,6 +152,13 @@ def _milp_rows() -> list[tuple[str, str, str]]:
                 cost_times.append(res.stats.get("cost_seconds") or t)
             p = build_problem(r, Objective(TASKS["translate+x"]))
             base = _baseline(p, k) if seed == 0 or k == 16 else "(baseline: seed 0 only)"
+            if k > milp.LEX_MAX_K:  # the second core's share (host.gaits.parallel)
+                with one_worker():
+                    t1, res1 = _timed(lambda r=r: optimize(r, "translate+x", top=1,
+                                                           method="milp", time_limit=300))
+                assert res1.best.states == res.best.states
+                base += (f"; one worker (MANDUCA_SOLVE_WORKERS=1): {t1:.2f} s, phase one "
+                         f"narrowed: {res1.stats.get('narrowing', 'none')}")
             state = "proven optimal" if res.optimal else f"gap {res.gap}"
             best = f"min of {repeat}" if repeat > 1 else "one run"
             rows.append((f"MILP K={k} seed {seed} random [-10,10] translate+x",

@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
+from scipy.optimize import OptimizeResult
 
 from host.gaits import TASKS, milp, narrowing, optimize
 from host.gaits.circuits import arcs_of
@@ -22,15 +23,19 @@ from tests.gaits.test_milp_lexicographic import WEIGHTS, agree, rewards_from
 
 
 def _force(mp: pytest.MonkeyPatch, mode: str, max_levels: int = narrowing.MAX_LEVELS) -> None:
+    """levels, the Hamiltonian split alone, or the race of both (two workers)."""
     mp.setattr(milp, "LEX_MAX_K", 1)
     mp.setattr(narrowing, "HAM_MIN_K", 2)
     mp.setattr(narrowing, "LEVELS_MIN_K", 2 if mode == "levels" else 99)
     mp.setattr(narrowing, "MAX_LEVELS", max_levels)
+    mp.setattr(narrowing, "RACE", mode == "race")
+    if mode == "race":
+        mp.setenv("MANDUCA_SOLVE_WORKERS", "2")
 
 
 @settings(max_examples=12, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([1, 3, 10]),
-       st.sampled_from(["levels", "hamiltonian"]), st.sampled_from([1, 8]))
+       st.sampled_from(["levels", "hamiltonian", "race"]), st.sampled_from([1, 8]))
 def test_narrowed_phase_one_gives_enumerations_answer(seed: int, m: int, lo: int, mode: str,
                                                       max_levels: int) -> None:
     """Every task, the top 3 (no-goods, then a new narrowing per solve) and weights with
@@ -95,7 +100,8 @@ def test_a_time_limit_in_the_narrowing_is_not_optimal(m: int, seed: int) -> None
     res = optimize(random_rewards(m, 2, seed=seed), "translate+x", top=1, method="milp",
                    time_limit=1.0)
     assert not res.optimal
-    assert res.stats["narrowing"] == ("hamiltonian" if m == 5 else "levels")
+    # K = 32: the split and the levels race (either may stop first)
+    assert res.stats["narrowing"] in (("hamiltonian", "levels") if m == 5 else ("levels",))
     assert len(res.best.states) >= 2 and res.gap is not None and 0 < res.gap < 0.1
     assert res.to_json()["gap"] == res.gap
     assert res.to_json()["tie_break_proven"] is None  # the cost's ties were not searched
@@ -183,7 +189,7 @@ def test_an_unproven_circuit_at_the_time_limit_gives_way_to_a_better_heuristic_o
 
     def timed_out(weak):
         def solve_mip(*_a, **_kw):
-            res = type("Res", (), {})()
+            res = OptimizeResult()  # pickles: the race's children return it
             res.x, res.status, res.fun = narrowing.solution_of(model, weak), 1, -cost_of(weak)
             res.mip_gap, res.mip_dual_bound = 0.5, -10 * h_cost
             return res, [weak]

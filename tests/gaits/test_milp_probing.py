@@ -1,7 +1,8 @@
 """The MILP's phase two by probing (integral costs, outside the lexicographic path):
-shorter? smaller root? smaller second (and further) state? one cost-C question at a
-time, then the tie search with the proven prefix fixed. Forced here at small K
-(LEX_MAX_K = 1) so that enumeration can check every answer, ties above all."""
+shorter? smaller root? smaller second (and further) state? one cost-C question each,
+then the tie search with the proven prefix fixed. Forced here at small K
+(LEX_MAX_K = 1) so that enumeration can check every answer, ties above all, with the
+questions asked one at a time and two side by side."""
 
 from __future__ import annotations
 
@@ -17,9 +18,11 @@ from tests.gaits.test_milp_lexicographic import WEIGHTS, agree, rewards_from
 from tests.gaits.test_milp_ties import test_milp_ranks_ties_like_enumeration
 
 
-@pytest.fixture
-def probing(monkeypatch: pytest.MonkeyPatch) -> list[int]:
-    """No lexicographic solve; counts the calls of the probing phase two."""
+@pytest.fixture(params=["1", "2"], ids=["one-worker", "two-workers"])
+def probing(monkeypatch: pytest.MonkeyPatch, request: pytest.FixtureRequest) -> list[int]:
+    """No lexicographic solve; counts the calls of the probing phase two. Its questions
+    one at a time, or two side by side in forked children (host.gaits.parallel)."""
+    monkeypatch.setenv("MANDUCA_SOLVE_WORKERS", request.param)
     monkeypatch.setattr(milp, "LEX_MAX_K", 1)
     calls: list[int] = []
     real = milp._least_key_probing
