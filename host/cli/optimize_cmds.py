@@ -25,6 +25,8 @@ W < 0 penalised |residual|, --weights=-x=1,... desired motion along -x.
 
 On a terminal, a status line on stderr shows what the MILP is doing (the best cost, the
 tie-break, the next of --top N) and the time so far; stdout holds only the answer.
+Above K = 16 the MILP uses a second core (forked solver processes, Linux);
+MANDUCA_SOLVE_WORKERS=1 keeps it to one, with the same answers.
 """
 
 

@@ -970,7 +970,7 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float,
 def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
                        deadline: float):
     """Phase two by probing: the least (length, root, second state) among the circuits of
-    cyc's proven optimal cost C, one question at a time, each a solve of the cost itself
+    cyc's proven optimal cost C, by yes/no questions, each a solve of the cost itself
     (cutoff C) under a few fixed bounds: a circuit of cost C that is shorter? (asked
     again while one is found) with a smaller root? then, position by position up to
     PROBE_DEPTH + 1, the first states of the best one fixed: with a smaller state at

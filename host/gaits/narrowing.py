@@ -367,13 +367,13 @@ def _race(model: CycleModel, c: np.ndarray, deadline: float,
                 return (None if out is None else out[:2]), model.narrowed_state()
             return run
 
-        tasks = {model.ask(pool, way(lambda: _hamiltonian_split(model, c, deadline, restore,
-                                                                  cost_of))): "hamiltonian",
-                 model.ask(pool, way(lambda: _levels(model, c, deadline, restore))): "levels"}
+        tasks = [model.ask(pool, way(lambda: _hamiltonian_split(model, c, deadline, restore,
+                                                                  cost_of))),
+                 model.ask(pool, way(lambda: _levels(model, c, deadline, restore)))]
         unproven = None
         while tasks:
             t = pool.wait(tasks)
-            del tasks[t]
+            tasks.remove(t)
             out, state = model.answer(t)
             if out is None:
                 continue  # that narrowing did not apply (or refuted all its levels)

@@ -3,6 +3,11 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -142,3 +147,39 @@ def test_native_stdout_goes_to_stderr_while_highs_runs(capfd) -> None:
     out, err = capfd.readouterr()
     assert out == "before\nafter\n"
     assert err == "HighsMipSolverData::transformNewIntegerFeasibleSolution\n"
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the forked pool: Linux")
+def test_ctrl_c_during_a_two_worker_solve_stops_it_and_its_children(tmp_path: Path) -> None:
+    """K = 32 with two workers: SIGINT once the race's children run ends the command
+    with 130 and one line, and no solver child outlives it."""
+    f = tmp_path / "r.json"
+    save(random_rewards(5, 2, seed=0), f)
+    env = {**os.environ, "MANDUCA_SOLVE_WORKERS": "2"}
+    p = subprocess.Popen([sys.executable, "-m", "host.cli.main", "optimize", str(f),
+                          "--method", "milp", "--top", "1"], env=env,
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+    kids: set[int] = set()
+    deadline = time.monotonic() + 60
+    while len(kids) < 2 and p.poll() is None and time.monotonic() < deadline:
+        kids |= {int(d) for d in os.listdir("/proc") if d.isdigit() and _ppid(d) == p.pid}
+        time.sleep(0.02)
+    assert kids, "no solver child was seen"
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 130
+    assert "Traceback" not in err.decode() and len(err.decode().strip().splitlines()) <= 2
+    # killed by the command, not orphaned: an orphan would go on solving for seconds
+    end = time.monotonic() + 3
+    while any(os.path.exists(f"/proc/{k}") for k in kids) and time.monotonic() < end:
+        time.sleep(0.05)
+    assert not [k for k in kids if os.path.exists(f"/proc/{k}")]
+
+
+def _ppid(pid: str) -> int | None:
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return int(fh.read().rsplit(")", 1)[1].split()[1])
+    except (OSError, ValueError, IndexError):
+        return None
