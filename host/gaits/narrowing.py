@@ -38,11 +38,13 @@ of that cost, so phase two (the tie-break) keeps them.
   finds a circuit first has the optimum, and an empty lower level refutes the one
   above too; phase two then keeps the fixings of the cost found. K = 64 seed 3, phase
   one 93 -> 50-61 s (level 629's refutation, 23-29 s, beside level 627's circuit, 21 s;
-  level 628 alone took 67-70 s), in all 155 -> 111-133 s. Between those bounds, the
+  level 628 alone took 67-70 s), in all 155 -> 111-133 s (make bench: 108.9 s against
+  217.6 s with one worker, in the same run). Between those bounds, the
   Hamiltonian split and the levels race (``_race``): per seed either may be far
   faster (K = 32 seeds 0-7, one worker each, CPU s: split 12.2/3.4/6.5/5.3/31.9/10.8/
   8.8/10.0, levels 25.9/4.8/3.3/1.7/51.3/9.1/10.7/14.8; the race 13.5/3.7/3.1/2.1/29.6/
-  7.6/11.7/10.6, 81.8 s in all against 88.9 s for the split alone).
+  7.6/11.7/10.6, 81.8 s in all against 88.9 s for the split alone; make bench, seeds
+  0-3: 12.1/4.3/3.1/1.8 s against 11.8/4.6/5.9/4.9 s with one worker).
 * **Non-integral costs** (learned rewards are means, real numbers; one phase, no unit
   grid): the levels are L = B - unit·g for g in REAL_GAPS, unit a fifth of the median
   |arc value|, each solve the best circuit of cost >= L (cutoff L), from K = 48; and the
