@@ -144,7 +144,10 @@ workers the probes go two at a time (each assumes no to those before it): K = 32
 2-3 phase two 2.9/1.5 -> 1.7/0.9 s, seed 0 unchanged, since its one long probe is the
 whole of it. Splitting a position's smaller states into two probes, side by side, left
 it as long (seeds 0/2/3 phase two 5.3/1.7/0.9 -> 6.2/2.4/1.1 s): the half that holds the
-hard part is as hard as the whole.
+hard part is as hard as the whole. Nor did an idle second worker asking the open probe
+again with another HiGHS seed, whichever answered first (seeds 0/1/2/4/6, phase two in
+two runs each: 5.2,4.7/0.2,0.3/1.1,1.1/24.3,22.6/5.1,4.6 s with one copy, 4.9,5.4/0.3,0.3/
+1.4,1.2/26.8,20.5/5.0,3.9 s with two): these refutations vary little with the seed.
 
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
