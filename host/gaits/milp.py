@@ -174,6 +174,7 @@ from host.gaits import narrowing
 from host.gaits.circuits import arcs_of, canonical
 from host.gaits.heuristic import best_ratio_circuits
 from host.gaits.narrowing import floor_solve, narrowed_solve
+from host.gaits.narrowing import quiet as _quiet
 from host.gaits.objective import Problem
 from host.gaits.parallel import Pool, Task, first_decisive
 from host.gaits.result import TIE_TOL, ties
@@ -1193,10 +1194,6 @@ def _ratio_start(model: CycleModel, deadline: float) -> tuple[int, ...] | None:
 
 
 Progress = Callable[[str], None]
-
-
-def _quiet(_: str) -> None:
-    pass
 
 
 __all__ = ["CycleModel", "MilpOutcome", "Progress", "solve_top"]

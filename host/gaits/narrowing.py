@@ -364,7 +364,7 @@ def _race(model: CycleModel, c: np.ndarray, deadline: float,
 
         def way(narrowing: Callable[[], tuple | None]) -> Callable[[], tuple]:
             def run() -> tuple:
-                model.progress = _quiet  # the parent's status line is not the child's
+                model.progress = quiet  # the parent's status line is not the child's
                 out = narrowing()
                 return (None if out is None else out[:2]), model.narrowed_state()
             return run
@@ -389,8 +389,8 @@ def _race(model: CycleModel, c: np.ndarray, deadline: float,
         return unproven[0]
 
 
-def _quiet(_: str) -> None:
-    pass
+def quiet(_: str) -> None:
+    """A progress callback that shows nothing."""
 
 
 def _hamiltonian_split(model: CycleModel, c: np.ndarray, deadline: float,
