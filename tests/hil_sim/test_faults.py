@@ -61,9 +61,26 @@ def test_accel_nack_is_a_sensor_fault(emu: Emulator, host: FrameHost) -> None:
 
 def test_accel_stuck_ends_the_transition_without_success(emu: Emulator, host: FrameHost
                                                          ) -> None:
+    """Stuck during a transition: no new data for 50 ms ends it as a sensor fault. The
+    transition is started first: stuck before it (50 ms of device time is 2.5 ms of wall
+    time at 20x), the fault can come before SET_STATE does (the next test)."""
+    mark = len(host.frames)
+    host.ok("SET_STATE", {"behaviour": [1, 0]})
     emu.inject("accel_stuck", mech=1)
-    done = host.set_state([1, 0], device_s=5.0)
-    assert done.fields["result"] != RESULTS["ok"]
+    done = host.event("TRANSITION_DONE", 5.0, since=mark)
+    assert done is not None, "the transition never ended"
+    assert done.fields["result"] == RESULTS["sensor_fault"]
+    assert _motors_stopped(emu)
+
+
+def test_accel_stuck_before_a_transition_refuses_it(emu: Emulator, host: FrameHost) -> None:
+    mark = len(host.frames)
+    emu.inject("accel_stuck", mech=1)
+    ev = _fault_event(host, "sensor", 1.0, since=mark)
+    assert ev is not None and ev.fields["mech"] == 1
+    nack = host.request("SET_STATE", {"behaviour": [1, 0]})
+    assert nack.name == "NACK" and nack.fields["code"] == ERRORS["fault_active"]
+    assert nack.fields["detail"] & fault_bit("sensor")
     assert _motors_stopped(emu)
 
 

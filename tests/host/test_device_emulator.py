@@ -53,7 +53,11 @@ def test_clock_model_tracks_the_emulator(dev: Device, emulator) -> None:
         stalls = emulator.stalls
         dev.ping()
         before, truth, after = dev.device_time(), emulator.device_time(), dev.device_time()
-        time.sleep(0.02)  # the loop notices a stall when it next paces: let it run
+        # the loop notices a stall when it next paces: wait until it has stepped twice
+        # more (a busy machine can keep its thread off the CPU for longer than a sleep)
+        end = time.monotonic() + 2.0
+        while emulator.device_time() < truth + 0.04 and time.monotonic() < end:
+            time.sleep(0.005)
         if emulator.stalls == stalls:
             break
     else:
