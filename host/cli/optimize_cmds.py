@@ -26,7 +26,11 @@ W < 0 penalised |residual|, --weights=-x=1,... desired motion along -x.
 On a terminal, a status line on stderr shows what the MILP is doing (the best cost, the
 tie-break, the next of --top N) and the time so far; stdout holds only the answer.
 Above K = 16 the MILP uses a second core (forked solver processes, Linux);
-MANDUCA_SOLVE_WORKERS=1 keeps it to one, with the same answers.
+MANDUCA_SOLVE_WORKERS=1 keeps it to one, with the same answers. Each of --top N's
+runners-up costs more than the gait before it (every solve proves again that no other
+circuit beats it): random K = 32 rewards take 3-12 s for the best, 50-120 s for five.
+--top 1 when only the best matters, or --time-limit (then the answer says which places
+are proven).
 """
 
 
@@ -44,7 +48,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "optimal, gap and tie_break_proven (false when more circuits tie at the "
                    "proven cost than the MILP's tie search collects, or when --time-limit "
                    "ran out after the cost was proven; null where ties were not searched: "
-                   "the cost not proven (optimal false), or --risk above K = 16), and "
+                   "the cost not proven (optimal false), or --risk above K = 16), "
+                   "proven_places (how many ranked gaits, from the first, are proven: all "
+                   "of them when optimal; fewer when --time-limit ran out on a runner-up) and "
                    "confidence: the best gait's cost posterior from the file's std and n "
                    "(sd, p_beats_still, p_beats_runner_up, min_trials, clear: p_beats_still >= "
                    "0.95; null without them)")
@@ -140,7 +146,7 @@ def _print_result(res: OptimizeResult, units: dict[str, str], per_second: bool =
     if res.moves:
         con.print(f"[bold]best for {res.task}:[/] {','.join(res.best.states)}  "
                   f"cost {res.best.cost:.4g} {u}; method {res.method}, "
-                  f"{'optimal' if res.optimal else _gap_text(res.gap)}"
+                  f"{_proof_text(res)}"
                   + ("" if res.confidence is None or res.confidence.clear else
                      f"; [yellow]not clear (P(beats standing still) "
                      f"{res.confidence.beats_still:.2f})[/]") + "\n", highlight=False)
@@ -150,6 +156,14 @@ def _print_result(res: OptimizeResult, units: dict[str, str], per_second: bool =
     else:
         con.print(f"[bold]best for {res.task}:[/] unknown (time limit, no circuit found)\n",
                   highlight=False)
+
+
+def _proof_text(res: OptimizeResult) -> str:
+    if res.optimal:
+        return "optimal"
+    if res.proven_places:  # the time ran out on a runner-up
+        return f"optimal (from place {res.proven_places + 1} on: {_gap_text(res.gap)})"
+    return _gap_text(res.gap)
 
 
 def _gap_text(gap: float | None) -> str:

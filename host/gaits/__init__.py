@@ -4,7 +4,8 @@
     res = optimize(rewards, task="translate+x", top=5, method="auto", time_limit=None,
                    weights=None, per_second=False, risk=0.0, max_std=None)
     res.to_json()      # {"task", "circuits", "productive", "best": {"states", "cost", "J"},
-                       #  "ranked": [...], "method", "optimal", "gap"}
+                       #  "ranked": [...], "method", "optimal", "gap",
+                       #  "tie_break_proven", "proven_places", "confidence"}
     res.best.states    # e.g. ["10", "11", "01"]; [] when nothing beats standing still
     score(rewards, ["10", "11", "01"])  # {"x": J_x, "y": J_y, "theta": J_theta}
 """

@@ -66,9 +66,12 @@ def optimize(rewards: Rewards, task: str = "translate+x", top: int = 5, method: 
     ranked = ranked[:top]
     best = ranked[0] if ranked and ranked[0].cost > TIE_TOL * max(1.0, abs(ranked[0].cost)) \
         else standing_still()
+    proven = {canonical(c) for c in stats.pop("proven_cycles", [])}
+    places = len(ranked) if optimal else \
+        next((n for n, g in enumerate(ranked) if g.indices not in proven), len(ranked))
     res = OptimizeResult(objective.task.name, circuit_count(k), productive, best, ranked,
                          "enumerate" if use_enum else "milp", optimal, gap,
-                         objective.describe(), [], se2_best, stats)
+                         objective.describe(), [], se2_best, stats, proven_places=places)
     if res.moves and not (objective.risk or objective.per_second):  # the plain cost's
         res.confidence = gait_confidence(rewards, objective.task, best.indices,
                                          ranked[1].indices if len(ranked) > 1 else None)
@@ -186,10 +189,11 @@ def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> 
         lines.append(f"Scored all {res.circuits - k:,} gaits with J_L (Eq. J_L) and cost "
                      f"{res.objective}; {res.productive:,} beat standing still.")
     else:
-        state = "proven optimal" if res.optimal else (
-            f"time limit reached, gap {res.gap:.2%}"
-            if res.gap is not None and math.isfinite(res.gap)
-            else "time limit reached")
+        n = res.proven_places
+        gap = f", gap {res.gap:.2%}" if res.gap is not None and math.isfinite(res.gap) else ""
+        state = "proven optimal" if res.optimal else f"time limit reached{gap}" if not n \
+            else (f"places 1-{n}" if n > 1 else "the best") + \
+            f" proven optimal; time limit reached at place {n + 1}{gap}"
         lines.append(f"Exact MILP (HiGHS) over all circuits, cost {res.objective}: {state}"
                      f" ({res.stats.get('solves', '?')} solves, "
                      f"{res.stats.get('cuts', 0)} subtour cuts).")

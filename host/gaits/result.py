@@ -68,6 +68,9 @@ class OptimizeResult:
     # the best gait's cost posterior from the learned std and n (host.gaits.confidence);
     # None without them, for standing still, and with --risk or --per-second
     confidence: GaitConfidence | None = None
+    # how many of ``ranked``, from the first, are proven to be the best left (the cost of
+    # each; the tie-break is tie_break_proven's): all of them when optimal
+    proven_places: int = 0
 
     @property
     def moves(self) -> bool:
@@ -91,6 +94,8 @@ class OptimizeResult:
             # proven, the canonical order among the gaits of that cost not; null when
             # ties were not searched (optimal false, or --risk above K = 16)
             "tie_break_proven": None if proven is None else bool(proven),
+            # a time limit with --top N: the first places are still proven
+            "proven_places": self.proven_places,
             "confidence": None if self.confidence is None else self.confidence.to_json(),
         }
 

@@ -68,6 +68,7 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
     t0 = time.perf_counter()
     deadline = t0 + (time_limit if time_limit is not None else 1e9)
     found: list[tuple[int, ...]] = []
+    proven: list[tuple[int, ...]] = []  # those proven the best left (and their ties)
     optimal, gap, solves = True, 0.0, 0
     search_ties = problem.k <= TIES_MAX_K
     order_proven: bool | None = True if search_ties else None
@@ -87,19 +88,21 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
         if not ok:
             optimal, gap = False, g
             break
+        proven.append(cyc)
         if problem.objective.per_second and search_ties:  # the rate's: a search apart
             progress(f"mean - {problem.objective.risk:g}·std per second: ties with gait "
                      f"{len(found)}")
             ties, complete, used = _rate_ties(problem, found, deadline)
             solves += used
         found += ties
+        proven += ties  # as good as the proven one (within TIE_TOL)
         if not complete:
             order_proven = False
             order_limit = time.perf_counter() > deadline
             break
     stats = {"solves": solves, "cuts": 0, "seconds": time.perf_counter() - t0,
              "tie_break_proven": order_proven, "tie_break_limit": order_limit,
-             "ties_found": len(found)}
+             "ties_found": len(found), "proven_cycles": proven}
     found.sort(key=lambda c: -true_value(problem, c))
     return MilpOutcome(found, optimal, gap if not optimal else 0.0, not found, stats)
 

@@ -83,3 +83,51 @@ def test_time_limit_before_the_top_n_are_found_is_not_optimal(
     _limit_after_the_cost(monkeypatch)
     res = optimize(random_rewards(3, 2, seed=1), "translate+x", top=3, method="milp")
     assert not res.optimal and len(res.ranked) == 1
+
+
+def _limit_after_the_first(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every HiGHS solve after the first gait is proven and kept (the runners-up's) ends
+    as at a time limit: no circuit, status 1."""
+    real = milp.CycleModel.solve_mip
+
+    def limited(self, c, deadline, cutoff=None, exact=False, options=None):
+        if self.ceiling is not None:
+            res, _ = real(self, c, time.perf_counter() + 1e3, cutoff, exact, options)
+            res.x, res.status = None, 1
+            return res, []
+        return real(self, c, deadline, cutoff, exact, options)
+
+    monkeypatch.setattr(milp.CycleModel, "solve_mip", limited)
+
+
+def test_a_time_limit_on_a_runner_up_keeps_the_best_proven(
+        monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str],
+        tmp_path) -> None:
+    """The time ran out while --top 3 looked for the second gait: not optimal, but place 1
+    is proven, and the text, the JSON and the CLI's last line say so (they said "time
+    limit reached, gap ..." as if the best gait were unproven)."""
+    from host.cli.main import main
+    from host.rewards import save
+
+    monkeypatch.setattr(milp, "LEX_MAX_K", 1)
+    r = random_rewards(3, 2, seed=1)
+    best = optimize(r, "translate+x", top=1, method="enumerate").best
+    _limit_after_the_first(monkeypatch)
+    res = optimize(r, "translate+x", top=3, method="milp")
+    assert not res.optimal and res.proven_places == 1
+    assert res.best.indices == best.indices
+    assert res.to_json()["proven_places"] == 1
+    assert any("the best proven optimal; time limit reached at place 2" in ln
+               for ln in res.reasoning)
+    f = tmp_path / "r.json"
+    save(r, f)
+    assert main(["optimize", str(f), "--top", "3", "--method", "milp"]) == 0
+    out = " ".join(capsys.readouterr().out.split())
+    assert "optimal (from place 2 on: time limit reached" in out
+
+
+@pytest.mark.parametrize("method", ["enumerate", "milp"])
+def test_every_place_is_proven_without_a_time_limit(method: str) -> None:
+    res = optimize(random_rewards(3, 2, seed=1), "translate+x", top=4, method=method)
+    assert res.optimal and res.proven_places == len(res.ranked) == 4
+    assert res.to_json()["proven_places"] == 4

@@ -44,7 +44,7 @@ def test_i_shape_numbers() -> None:
 def test_json_contract() -> None:
     d = optimize(paper_rewards("i-shape"), task="translate+x", top=2).to_json()
     assert list(d) == ["task", "circuits", "productive", "best", "ranked", "method", "optimal",
-                       "gap", "tie_break_proven", "confidence"]
+                       "gap", "tie_break_proven", "proven_places", "confidence"]
     assert d["best"]["states"] == S_I1 and set(d["best"]["J"]) == {"x", "y", "theta"}
     assert d["productive"] == 3 and d["method"] == "enumerate" and d["optimal"] is True
     assert len(d["ranked"]) == 2 and d["gap"] == 0.0 and d["tie_break_proven"] is True
