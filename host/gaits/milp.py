@@ -149,6 +149,20 @@ again with another HiGHS seed, whichever answered first (seeds 0/1/2/4/6, phase 
 two runs each: 5.2,4.7/0.2,0.3/1.1,1.1/24.3,22.6/5.1,4.6 s with one copy, 4.9,5.4/0.3,0.3/
 1.4,1.2/26.8,20.5/5.0,3.9 s with two): these refutations vary little with the seed.
 
+--top N above K = 16 (random [-10, 10], translate+x, K = 32 seeds 0-3, --top 5: 118/48/
+96/60 s in all, the first gait 11.5/4.4/3.4/4.1 s): each runner-up is a new solve with
+no-goods on the gaits before it, and each proves again that no other circuit costs more
+than the last one found, so the solves grow (seed 2, phase one 1.8/2.8/7.0/12.5/25 s and
+phase two 2.0/2.2/5.8/9.6/38 s for places 1-5). Measured and left out there: a cost cap
+row (cost <= the last found + 0.5, so that a circuit at the cap ends a solve): 301 s, the
+dense row slows every LP; collecting every circuit of cost >= L, level by level, and
+sorting them (no probes): 229-242 s, the last level's six circuits at 20-53 s each.
+Stopping a solve at its first circuit of cost >= L (mip_max_improving_sols = 1, or
+mip_abs_gap = B - L + 0.5) fails: HiGHS's first solutions often cost less than the
+cutoff, even with its heuristics off, and then the solve has to be repeated in full;
+with mip_abs_gap such a solution also made HiGHS prune circuits of cost L (a wrong "no").
+What a time limit leaves is reported per place (``proven_places``).
+
 ``solve_top`` returns the best N distinct circuits with the same tie-break as the
 enumeration, and whether each solve was proven optimal (or the gap at the limit).
 """
@@ -693,6 +707,7 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
         model.add_extra(problem.var[model.ai, model.aj], -np.inf,
                         problem.objective.max_std ** 2 + 1e-9)
     found: list[tuple[tuple[int, ...], float]] = []
+    proven: list[tuple[int, ...]] = []  # those whose cost is proven the best left
     optimal, gap, infeasible = True, 0.0, False
     first_s = None
     tie_capped = False  # MAX_TIES ties found: the order among more is not proven
@@ -719,6 +734,8 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
             gap = g if g is not None else None
         val = true_value(problem, cyc)
         found.append((cyc, val))
+        if ok:
+            proven.append(cyc)
         if ok:  # every circuit not yet found costs at most this
             model.ceiling = exact_value(problem, cyc)
         if len(found) == 1:
@@ -748,6 +765,7 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
              "tie_break_proven": not (tie_capped or order_limit),
              "tie_break_limit": order_limit, "ties_found": len(found),
              "narrowing": model.narrowing, "level_solves": model.levels,
+             "proven_cycles": proven,
              # the first optimum's cost proven (before phase two and the tie search)
              "cost_seconds": None if model.cost_proven_at is None
              else model.cost_proven_at - t0}
