@@ -148,6 +148,10 @@ hard part is as hard as the whole. Nor did an idle second worker asking the open
 again with another HiGHS seed, whichever answered first (seeds 0/1/2/4/6, phase two in
 two runs each: 5.2,4.7/0.2,0.3/1.1,1.1/24.3,22.6/5.1,4.6 s with one copy, 4.9,5.4/0.3,0.3/
 1.4,1.2/26.8,20.5/5.0,3.9 s with two): these refutations vary little with the seed.
+Nor did separating connectivity cuts from each probe's own LP (its fixings move the LP
+optimum onto subtours the root's cuts miss; up to 1 s of rounds, a probe refuted when
+the bound falls below C): 5-62 cuts per probe, but K = 32 seeds 0-7 phase two 39.3 ->
+44.1 s in all (seed 0 5.4 -> 5.2 s).
 
 --top N above K = 16 (random [-10, 10], translate+x, K = 32 seeds 0-3, --top 5: 118/48/
 96/60 s in all, the first gait 11.5/4.4/3.4/4.1 s): each runner-up is a new solve with
