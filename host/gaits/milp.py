@@ -21,7 +21,7 @@ Model (maximise; self-loops are standing still and are left out):
   whole units; above K = 16 narrowed by the root LP, ``host.gaits.narrowing``: the
   Hamiltonian circuits first, or at K >= 48 levels L = floor(LP bound), ... each one
   solve with the arcs fixed that no circuit of cost >= L can use), then phase two by
-  probing (``_least_key_probing``; non-integral costs get such levels at K >= 48 and
+  probing (``host.gaits.probing``; non-integral costs get such levels at K >= 48 and
   one level for their tie search, there ``another circuit of cost >= C?``): yes/no questions
   about circuits of cost C, each a solve of the cost under a cutoff at C with a few
   bounds fixed - a shorter one? a smaller root? then, position by position up to
@@ -174,62 +174,31 @@ enumeration, and whether each solve was proven optimal (or the gap at the limit)
 from __future__ import annotations
 
 import math
-import os
-import sys
 import time
-import warnings
-from collections.abc import Callable, Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
-from typing import Any
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.optimize import Bounds, LinearConstraint, milp
-from scipy.sparse.csgraph import maximum_flow
 
-from host.gaits import narrowing
-from host.gaits.circuits import arcs_of, canonical
-from host.gaits.heuristic import best_ratio_circuits
+from host.gaits import narrowing, probing, ratio
+from host.gaits.circuits import canonical
+from host.gaits.model import (
+    LEX_OPTIONS,
+    CycleModel,
+    Progress,
+    exact_value,
+    rel_gap,
+    tie_key,
+    true_value,
+)
 from host.gaits.narrowing import floor_solve, narrowed_solve
 from host.gaits.narrowing import quiet as _quiet
 from host.gaits.objective import Problem
-from host.gaits.parallel import Pool, Task, first_decisive
+from host.gaits.ratio import TIE_SLACK
 from host.gaits.result import TIE_TOL, ties
 
-EPS = 1e-6
-MAX_LP_ROUNDS = 60
-SEPARATION_SHARE = 0.5  # of the time left, at most, for the root LP's cutting planes
 MAX_TIES = 32
-# --per-second: the heuristic start's time is RATIO_START_S + K · RATIO_START_PER_K.
-# Measured (random [-10, 10] with durations, translate+x, the C local search): 0.05 +
-# K · 0.003 s made K = 16 seeds 0-3 1.05/1.90/0.69/1.79 -> 0.64/1.48/0.57/1.38 s (numpy
-# searches alike) and K = 32 seeds 0-3 in all 37.3 -> 41.7 s, but K = 64 seed 0 13.1 ->
-# 28.5 s (3 solves instead of 2): the start's rate matters more than its time there
-RATIO_START_S = 0.25
-RATIO_START_PER_K = 1 / 64
-TIE_SLACK = 1e-6  # --per-second: a circuit of N - rate·D >= -TIE_SLACK ties at that rate
-# --per-second: the heuristic start and the proof merged with the tie search (off: the
-# best-cost circuit's rate first, then only better rates, the tie search apart; the
-# bench's comparison)
-RATIO_MERGED = True
 LEX_MAX_K = 16  # the lexicographic first solve up to this K (measured slower at K = 32)
-# HiGHS trusts a pseudocost after 1 branching (default 8 strong-branching tries) from this
-# K on: measured K = 32 seeds 0-2 6.8/2.3/3.4 s -> 4.9/2.5/3.5 s, K = 64 seeds 0-1
-# 21.4/46.5 s -> 10.2/42.7 s; at K = 16 it was 3-10 % slower, so not there
-RELIABLE_MIN_K = 32
 LEX_MAX_OBJECTIVE = 1e7  # largest |W·cost| for the lexicographic solve
-# phase two probes the canonical order's states 2 .. PROBE_DEPTH + 1 (one probe per
-# smaller state, K = 32 seeds 0-7, CPU s: the earlier key solve plus tie check 143 s in
-# all; depth 1 131, 2 123, 3 118; one probe per position, K = 64 seed 0, wall s: depth
-# 1/2/3/5 23.0/20.9/18.6/22.1)
-PROBE_DEPTH = 3  # >= 1: after a tie check finds a tie, the probes must go deeper
-# HiGHS's own search heuristics (sub-MIPs, the feasibility jump) mostly cost time when
-# a cutoff is known: in the lexicographic solve (K <= 16), phase two and the tie search
-# (K = 32 seeds 0-3 phase two 0.44/0.08/1.08/0.50 s -> 0.18/0.07/0.78/0.24 s); phase one
-# needs them (K = 32 seed 0 without: 4.4 -> 18.7 s)
-LEX_OPTIONS = {"mip_heuristic_run_rens": False, "mip_heuristic_run_rins": False,
-               "mip_heuristic_run_feasibility_jump": False}
 
 
 @dataclass
@@ -239,458 +208,6 @@ class MilpOutcome:
     gap: float | None
     infeasible: bool = False
     stats: dict = field(default_factory=dict)
-
-
-class CycleModel:
-    """The arc model of one Problem; linear objective terms can change per solve."""
-
-    def __init__(self, problem: Problem, mtz: bool = False,
-                 signs: tuple[int, ...] | None = None):
-        self.p = problem
-        self.mtz = mtz
-        self.signs = signs  # a fixed sign per penalised axis: |J_L| = s_L J_L, s_L J_L >= 0
-        k = self.k = problem.k
-        ii, jj = np.nonzero(~np.eye(k, dtype=bool))
-        self.ai, self.aj = ii, jj
-        self.na = len(ii)
-        self.pen = [L for L in range(3) if problem.task.b[L] > 0]  # axes with |J_L| terms
-        self.nt = 0 if signs is not None else len(self.pen)
-        self.iy, self.iz, self.it = self.na, self.na + k, self.na + 2 * k
-        self.iu = self.it + self.nt
-        self.nv = self.iu + (k if mtz else 0)
-        self.base_rows, self.base_lo, self.base_hi = self._base_constraints()
-        self.cuts: list[tuple[np.ndarray, np.ndarray]] = []  # (cols, vals) with rhs >= 0
-        self.cut_keys: set[tuple] = set()
-        self.extra: list[tuple[sp.csr_matrix, float, float]] = []  # no-goods etc.
-        self.solves = 0
-        self.lp_solves = 0
-        self.lb_fix: dict[int, float] = {}  # column -> bound fixed by the tie search
-        self.ub_fix: dict[int, float] = {}
-        self.cutoff: float | None = None  # cost a solution must reach (tie search)
-        self.tie_mode = False  # length, first state (and second) fixed by the tie search
-        self.int_t = False  # the |J| variables t are integral (integral data)
-        # phase two (the lexicographic solve or probing) proved the last circuit the first
-        # of its cost in the canonical order: no tie search needed
-        self.unique = False
-        self.cost_proven_at: float | None = None  # perf_counter when an optimum was proven
-        self.progress: Progress = _quiet  # what the solve is doing, for a status line
-        self.probe_ties: list[tuple[int, ...]] = []  # ties phase two met (when unique)
-        self.narrowing = "none"  # how the last phase one was narrowed (host.gaits.narrowing)
-        self.levels = 0  # level solves of the narrowing by levels, in all
-        # the narrowing's bound on the optimum's cost (after a timed-out plain solve, HiGHS's)
-        self.upper: float | None = None
-        # non-integral costs, the tie search: the least cost a circuit must have
-        self.floor: float | None = None
-        # no circuit left (no-goods) costs more: the last proven one of --top N
-        self.ceiling: float | None = None
-        # per second, the tie search: the rate a tie must reach
-        self.tie_rate: float | None = None
-        self.dual_bound: float | None = None  # the last solve_mip's bound on its objective
-
-    # ----------------------------------------------------------------- model
-    def _base_constraints(self):
-        k, na = self.k, self.na
-        rows, cols, vals, lo, hi = [], [], [], [], []
-        r = 0
-        for i in range(k):  # out-degree and in-degree equal y_i
-            for sel in (self.ai == i, self.aj == i):
-                a = np.flatnonzero(sel)
-                rows += [r] * (len(a) + 1)
-                cols += list(a) + [self.iy + i]
-                vals += [1.0] * len(a) + [-1.0]
-                lo.append(0.0)
-                hi.append(0.0)
-                r += 1
-        rows += [r] * k  # one root
-        cols += [self.iz + q for q in range(k)]
-        vals += [1.0] * k
-        lo.append(1.0)
-        hi.append(1.0)
-        r += 1
-        for q in range(k):  # z_q <= y_q ; y_q <= sum_{s <= q} z_s
-            rows += [r, r]
-            cols += [self.iz + q, self.iy + q]
-            vals += [1.0, -1.0]
-            lo.append(-np.inf)
-            hi.append(0.0)
-            r += 1
-            rows += [r] * (q + 2)
-            cols += [self.iy + q] + [self.iz + s for s in range(q + 1)]
-            vals += [1.0] + [-1.0] * (q + 1)
-            lo.append(-np.inf)
-            hi.append(0.0)
-            r += 1
-        T = self.p.T
-        for n, L in enumerate(self.pen):  # t_L >= J_L and t_L >= -J_L (or s_L J_L >= 0)
-            coef = T[L, self.ai, self.aj]
-            if self.signs is not None:
-                rows += [r] * na
-                cols += list(range(na))
-                vals += list(self.signs[n] * coef)
-                lo.append(0.0)
-                hi.append(np.inf)
-                r += 1
-                continue
-            for sgn in (1.0, -1.0):
-                rows += [r] * (na + 1)
-                cols += list(range(na)) + [self.it + n]
-                vals += list(-sgn * coef) + [1.0]
-                lo.append(0.0)
-                hi.append(np.inf)
-                r += 1
-        if self.mtz:  # u_j >= u_i + 1 - K(1 - x_ij) - K z_j
-            for a in range(na):
-                i, j = int(self.ai[a]), int(self.aj[a])
-                rows += [r] * 4
-                cols += [self.iu + j, self.iu + i, a, self.iz + j]
-                vals += [1.0, -1.0, -float(k), float(k)]
-                lo.append(1.0 - k)
-                hi.append(np.inf)
-                r += 1
-        A = sp.csr_matrix((vals, (rows, cols)), shape=(r, self.nv))
-        return A, np.array(lo), np.array(hi)
-
-    def arc_value(self, lam: float = 0.0) -> np.ndarray:
-        """Linear objective per arc: a·T_ij - lam·d_ij."""
-        T = self.p.T[:, self.ai, self.aj]
-        v = np.asarray(self.p.task.a) @ T
-        if self.signs is not None:
-            for n, L in enumerate(self.pen):
-                v = v - self.p.task.b[L] * self.signs[n] * T[L]
-        if lam and self.p.dur is not None:
-            v = v - lam * self.p.dur[self.ai, self.aj]
-        return v
-
-    def objective(self, arc_value: np.ndarray) -> np.ndarray:
-        """Minimisation vector c for scipy (negated maximisation objective)."""
-        c = np.zeros(self.nv)
-        c[: self.na] = -arc_value
-        for n in range(self.nt):
-            c[self.it + n] = self.p.task.b[self.pen[n]]
-        return c
-
-    def add_cut(self, S: np.ndarray, k_node: int) -> bool:
-        """x(arcs into S) + z(S) - y_k >= 0; False if already present."""
-        key = (tuple(np.flatnonzero(S)), k_node)
-        if key in self.cut_keys:
-            return False
-        self.cut_keys.add(key)
-        arcs = np.flatnonzero(S[self.aj] & ~S[self.ai])
-        zs = self.iz + np.flatnonzero(S)
-        cols = np.concatenate([arcs, zs, [self.iy + k_node]])
-        vals = np.concatenate([np.ones(len(arcs) + len(zs)), [-1.0]])
-        self.cuts.append((cols, vals))
-        return True
-
-    def add_extra(self, arc_coef: np.ndarray, lo: float, hi: float,
-                  t_coef: np.ndarray | None = None) -> None:
-        row = np.zeros(self.nv)
-        row[: self.na] = arc_coef
-        if t_coef is not None:
-            row[self.it: self.it + self.nt] = t_coef
-        self.extra.append((sp.csr_matrix(row), lo, hi))
-
-    def add_row(self, row: np.ndarray, lo: float, hi: float) -> None:
-        self.extra.append((sp.csr_matrix(row), lo, hi))
-
-    def no_good(self, cycle: tuple[int, ...]) -> None:
-        """Forbid exactly this circuit (its arcs cannot all be chosen again)."""
-        coef = np.zeros(self.na)
-        for i, j in arcs_of(cycle):
-            coef[self.arc_index(i, j)] = 1.0
-        self.add_extra(coef, -np.inf, len(cycle) - 1.0)
-
-    def length_row(self) -> np.ndarray:
-        """Row of the circuit's length (its number of arcs)."""
-        row = np.zeros(self.nv)
-        row[: self.na] = 1.0
-        return row
-
-    def arc_index(self, i: int, j: int) -> int:
-        return i * (self.k - 1) + (j if j < i else j - 1)
-
-    def constraints(self) -> LinearConstraint:
-        blocks = [self.base_rows]
-        lo = [self.base_lo]
-        hi = [self.base_hi]
-        if self.cuts:
-            rows = np.concatenate([np.full(len(c), n) for n, (c, _) in enumerate(self.cuts)])
-            cols = np.concatenate([c for c, _ in self.cuts])
-            vals = np.concatenate([v for _, v in self.cuts])
-            blocks.append(sp.csr_matrix((vals, (rows, cols)), shape=(len(self.cuts), self.nv)))
-            lo.append(np.zeros(len(self.cuts)))
-            hi.append(np.full(len(self.cuts), np.inf))
-        for row, a, b in self.extra:
-            blocks.append(row)
-            lo.append(np.array([a]))
-            hi.append(np.array([b]))
-        return LinearConstraint(sp.vstack(blocks, format="csr"), np.concatenate(lo),
-                                np.concatenate(hi))
-
-    def bounds(self) -> Bounds:
-        lo = np.zeros(self.nv)
-        hi = np.ones(self.nv)
-        hi[self.it: self.iu] = np.inf
-        hi[self.iu:] = self.k - 1
-        for col, v in self.lb_fix.items():
-            lo[col] = v
-        for col, v in self.ub_fix.items():
-            hi[col] = v
-        return Bounds(lo, hi)
-
-    # ----------------------------------------------------------------- solving
-    def solve_lp(self, c: np.ndarray, deadline: float | None = None):
-        self.lp_solves += 1
-        opts: dict = {"presolve": True}
-        if deadline is not None:
-            opts["time_limit"] = max(deadline - time.perf_counter(), 0.01)
-        return milp(c, integrality=np.zeros(self.nv), bounds=self.bounds(),
-                    constraints=self.constraints(), options=opts)
-
-    def separate_lp(self, c: np.ndarray, deadline: float) -> float | None:
-        """Cutting-plane loop on the LP relaxation; returns the final LP bound. It stops
-        at SEPARATION_SHARE of the time left to ``deadline``: the solves after it need
-        the rest (K = 64 with x = 1 on every arc: 40 rounds, 1,400 cuts, 31 s)."""
-        bound = None
-        now = time.perf_counter()
-        stop = now + SEPARATION_SHARE * max(deadline - now, 0.0)
-        for _ in range(MAX_LP_ROUNDS):
-            if time.perf_counter() > stop:
-                break
-            res = self.solve_lp(c, stop)
-            if res.status == 1:  # the LP itself reached the time limit
-                break
-            if res.x is None:
-                return None
-            bound = -res.fun
-            if not self._separate_fractional(res.x):
-                break
-        return bound
-
-    def _separate_fractional(self, v: np.ndarray) -> int:
-        k = self.k
-        x, y, z = v[: self.na], v[self.iy: self.iy + k], v[self.iz: self.iz + k]
-        added = 0
-        cap = np.zeros((k + 1, k + 1))
-        cap[self.ai, self.aj] = x
-        cap[k, :k] = z
-        icap = np.round(cap * 1e6).astype(np.int32)
-        g = sp.csr_matrix(icap)
-        for t in np.argsort(-y):
-            if y[t] <= EPS:
-                break
-            f = maximum_flow(g, k, int(t))
-            if f.flow_value >= (y[t] - EPS) * 1e6:
-                continue
-            S = ~_reachable(icap - f.flow.toarray(), k)[:k]
-            added += self.add_cut(S, int(t))
-            if added >= 3 * k:
-                break
-        return added
-
-    def separate_integer(self, v: np.ndarray) -> tuple[list[tuple[int, ...]], int]:
-        """Cycles of an integer solution; adds a cut per node of each rootless cycle."""
-        cycles = cycles_of(self, v)
-        if len(cycles) <= 1:
-            return cycles, 0
-        root = int(np.argmax(v[self.iz: self.iz + self.k]))
-        added = 0
-        for cyc in cycles:
-            if root in cyc:
-                continue
-            S = np.zeros(self.k, dtype=bool)
-            S[list(cyc)] = True
-            for q in cyc:
-                added += self.add_cut(S, q)
-        return cycles, added
-
-    def solve_mip(self, c: np.ndarray, deadline: float, cutoff: float | None = None,
-                  exact: bool = False, options: dict | None = None):
-        """Branch and bound (HiGHS), pruning below ``cutoff`` (a known circuit's value;
-        ``exact``: no relative slack, for integral objectives with a cutoff halfway
-        between two values), then integer separation until one circuit (MTZ rows make
-        that the first time)."""
-        while True:
-            left = max(deadline - time.perf_counter(), 0.01)
-            self.solves += 1
-            opts = {"time_limit": left, "mip_rel_gap": 1e-9, "presolve": True}
-            if self.k >= RELIABLE_MIN_K:
-                opts["mip_pscost_minreliable"] = 1
-            opts.update(options or {})
-            if cutoff is not None:
-                opts["objective_bound"] = -cutoff + (0.0 if exact else
-                                                     1e-6 * max(1.0, abs(cutoff)))
-            with warnings.catch_warnings(), native_stdout_to_stderr():
-                warnings.simplefilter("ignore", RuntimeWarning)  # objective_bound: verbatim
-                res = milp(c, integrality=self._integrality(), bounds=self.bounds(),
-                           constraints=self.constraints(), options=opts)
-            bound = getattr(res, "mip_dual_bound", None)  # nothing in this solve is better
-            self.dual_bound = -bound if bound is not None and math.isfinite(bound) else None
-            if res.x is not None and cutoff is not None and \
-                    self.exact_objective(c, res.x) < cutoff:
-                # HiGHS prunes every node below the cutoff but may still report a worse
-                # circuit its heuristics found: nothing reaches the cutoff (proven when
-                # the search finished, else unknown). The value is the circuit's own:
-                # HiGHS's objective can sit up to its tolerance (1e-6) below it, and a
-                # tie at a floor 1e-6 below its cost was dropped for it
-                res.x = None
-                res.status = 2 if res.status == 0 else 1
-            if res.x is None:
-                return res, []
-            cycles, added = self.separate_integer(res.x)
-            if added == 0 or time.perf_counter() >= deadline:
-                return res, cycles
-
-    def narrowed_state(self) -> dict[str, Any]:
-        """What a narrowing leaves in the model for the solves after it (``adopt``)."""
-        return {"lb_fix": dict(self.lb_fix), "ub_fix": dict(self.ub_fix),
-                "extra": list(self.extra), "cuts": list(self.cuts),
-                "cut_keys": set(self.cut_keys), "narrowing": self.narrowing,
-                "upper": self.upper, "levels": self.levels}
-
-    def adopt(self, state: dict[str, Any]) -> None:
-        """Take over a ``narrowed_state`` (from a pool's child)."""
-        for name, value in state.items():
-            setattr(self, name, value)
-
-    def ask(self, pool: Pool, question: Callable[[], Any]) -> Task:
-        """``question()`` (solves of this model) as one of ``pool``'s, on a copy of the
-        model as it is now: the caller may change the model once this returns."""
-        def run() -> tuple[Any, int, int, float | None]:
-            s0, l0 = self.solves, self.lp_solves
-            value = question()
-            return value, self.solves - s0, self.lp_solves - l0, self.dual_bound
-
-        return pool.submit(run)
-
-    def answer(self, task: Task) -> Any:
-        """The answer of a question put with ``ask``, its solves counted here."""
-        value, solves, lp_solves, dual_bound = task.result()
-        if task.pid is not None:  # a child's copy counted them (inline: this model did)
-            self.solves += solves
-            self.lp_solves += lp_solves
-            self.dual_bound = dual_bound
-        return value
-
-    def exact_objective(self, c: np.ndarray, v: np.ndarray) -> float:
-        """The maximisation value of c at solution v with the arcs rounded and t = |J|
-        exactly (HiGHS may leave t a tolerance above |J|, and its objective with it)."""
-        w = np.array(v, dtype=float)
-        w[: self.na] = np.round(w[: self.na])
-        if self.nt:
-            J = self.p.T[self.pen][:, self.ai, self.aj] @ w[: self.na]
-            w[self.it: self.it + self.nt] = np.abs(J)
-        return -float(c @ w)
-
-    def _integrality(self) -> np.ndarray:
-        it = np.zeros(self.nv)
-        it[: self.na] = 1
-        if self.int_t:
-            it[self.it: self.iu] = 1
-        return it
-
-    def integral_costs(self, c: np.ndarray, lam: float) -> bool:
-        """Every circuit's cost is an integer: integral objective and integral J on the
-        penalised axes (then t = |J| is integral too, and HiGHS prunes by whole units)."""
-        if lam or not _integral(c):
-            return False
-        T = self.p.T[self.pen][:, self.ai, self.aj]
-        return bool(np.all(np.abs(T - np.round(T)) < 1e-9))
-
-    def tie_key_vector(self) -> np.ndarray:
-        """Minimisation vector of ``tie_key`` (K²·length + K·root + s2')."""
-        k = self.k
-        out = np.zeros(self.nv)
-        out[: self.na] = k * k
-        out[self.iz: self.iz + k] = k * np.arange(k)
-        out[np.flatnonzero(self.ai == 0)] += self.aj[self.ai == 0]
-        return out
-
-
-@contextmanager
-def native_stdout_to_stderr() -> Iterator[None]:
-    """While HiGHS runs, what native code writes to file descriptor 1 goes to 2: scipy's
-    HiGHS prints a stray debug line (``HighsMipSolverData::transformNewIntegerFeasible
-    Solution tmpSolver.run();``) on stdout on some MIPs, which would corrupt
-    ``manduca optimize --json``. Python's own sys.stdout is flushed first, so nothing
-    written before moves."""
-    try:
-        sys.stdout.flush()
-        saved = os.dup(1)
-    except (OSError, ValueError):  # no fd 1 (closed or replaced): nothing to guard
-        yield
-        return
-    try:
-        os.dup2(2, 1)
-    except OSError:  # no fd 2 to send it to: leave stdout as it is
-        os.close(saved)
-        yield
-        return
-    try:
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
-def tie_key(k: int, cycle: tuple[int, ...]) -> int:
-    """The tie-break among equal integral costs, smaller first: K²·length + K·root + s2',
-    s2' the state after state 0 when 0 is on the circuit (its second state, since 0 is
-    then the root), else 0. It orders by fewer transitions, then the smallest first
-    state, then (first state 0) the smallest second state: the canonical order's first
-    keys (the tie search settles the rest)."""
-    ref = canonical(cycle)
-    return k * k * len(ref) + k * ref[0] + (ref[1] if ref[0] == 0 else 0)
-
-
-def _integral(c: np.ndarray) -> bool:
-    return bool(np.all(np.abs(c - np.round(c)) < 1e-9)) and float(np.abs(c).max(initial=0)) < 1e6
-
-
-def _reachable(resid: np.ndarray, s: int) -> np.ndarray:
-    seen = np.zeros(len(resid), dtype=bool)
-    seen[s] = True
-    stack = [s]
-    while stack:
-        u = stack.pop()
-        for w in np.flatnonzero((resid[u] > 0) & ~seen):
-            seen[w] = True
-            stack.append(int(w))
-    return seen
-
-
-def cycles_of(model: CycleModel, v: np.ndarray) -> list[tuple[int, ...]]:
-    """The disjoint circuits of an (integer) arc solution."""
-    x = v[: model.na] > 0.5
-    succ = {int(i): int(j) for i, j in zip(model.ai[x], model.aj[x], strict=True)}
-    out, seen = [], set()
-    for s in sorted(succ):
-        if s in seen:
-            continue
-        cyc, u = [], s
-        while u not in seen and u in succ:
-            seen.add(u)
-            cyc.append(u)
-            u = succ[u]
-        if cyc:
-            out.append(canonical(cyc))
-    return out
-
-
-# --------------------------------------------------------------------------- driver
-def exact_value(problem: Problem, cycle: tuple[int, ...], lam: float = 0.0) -> float:
-    """value of a circuit under the MILP's linear model (cost - lam·D), exactly."""
-    J, V, D = problem.sums(arcs_of(cycle))
-    v = float(problem.task.cost(J))
-    if lam and D is not None:
-        v -= lam * D
-    return v
-
-
-def true_value(problem: Problem, cycle: tuple[int, ...]) -> float:
-    J, V, D = problem.sums(arcs_of(cycle))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return float(problem.value(J[None], np.array([V]), None if D is None else np.array([D]))[0])
 
 
 def solve_top(problem: Problem, n: int, time_limit: float | None,
@@ -928,13 +445,13 @@ def _lex_gap(res, w: float, cost: float) -> float | None:
     if bound is None or not math.isfinite(bound):
         return None
     ub = math.floor((-bound + w) / w - 1e-9)
-    return _rel_gap(ub, cost) if ub > cost else 0.0
+    return rel_gap(ub, cost) if ub > cost else 0.0
 
 
 def best_cycle(model: CycleModel, deadline: float):
     """One optimal circuit of the current model: (cycle, proven, gap, status)."""
     if model.p.objective.per_second:
-        return _dinkelbach(model, deadline)
+        return ratio.dinkelbach(model, deadline, _solve_linear)
     return _solve_linear(model, 0.0, deadline)
 
 
@@ -944,7 +461,7 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float,
 
     With integral costs in two phases: the best cost C (t integral, so HiGHS prunes every
     node whose bound is below the incumbent + 1), then the smallest tie key among the
-    circuits of cost C, by probing (``_least_key_probing``). One perturbed objective
+    circuits of cost C, by probing (``host.gaits.probing``). One perturbed objective
     (cost·scale - key) does both in one solve, but its nodes with a bound between C and
     C + 1 cannot be pruned: measured slower."""
     c = model.objective(model.arc_value(lam))
@@ -983,133 +500,14 @@ def _solve_linear(model: CycleModel, lam: float, deadline: float,
                 model.progress(f"cost {exact_value(model.p, cycles[0]):g} proven optimal: "
                                "the tie-break")
                 # the narrowing's bounds and rows hold for every circuit of this cost
-                return _least_key_probing(model, c, cycles[0], deadline)
+                return probing.least_key_probing(model, c, cycles[0], deadline)
             return cycles[0], proven, 0.0 if proven else _gap(res), "ok"
     finally:
         restore()
     # time limit with a multi-cycle solution: every cycle alone is feasible, keep the best
     best = max(cycles, key=lambda cy: exact_value(model.p, cy, lam))
     bound = -res.mip_dual_bound if res.mip_dual_bound is not None else math.inf
-    return best, False, _rel_gap(bound, exact_value(model.p, best, lam)), "ok"
-
-
-def _least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
-                       deadline: float):
-    """Phase two by probing: the least (length, root, second state) among the circuits of
-    cyc's proven optimal cost C, by yes/no questions, each a solve of the cost itself
-    (cutoff C) under a few fixed bounds: a circuit of cost C that is shorter? (asked
-    again while one is found) with a smaller root? then, position by position up to
-    PROBE_DEPTH + 1, the first states of the best one fixed: with a smaller state at
-    this position (every arc from the state before to one at or above the best one's
-    fixed to 0)? The LP with the cuts so far answers many of these without a solve. Then
-    the tie check: another circuit of cost C with those first states? None: the best one
-    is the first in the canonical order (``model.unique``). One (a tie, kept in
-    ``model.probe_ties`` unless it comes first): probe PROBE_DEPTH positions further and
-    check again. Each question assumes no to the ones before it (the usual answer), so
-    they go to the pool two at a time (``host.gaits.parallel``); a yes makes the ones
-    after it moot, and they are asked again from the new best. Returns like
-    ``best_cycle`` (proven: the cost is; status "order_limit" when the time ran out
-    before the order was)."""
-    p, k = model.p, model.k
-    cost = exact_value(p, cyc)
-    base = len(model.extra)
-    fixed = (dict(model.lb_fix), dict(model.ub_fix))
-    model.add_row(-c, cost - 0.5, np.inf)  # for the LP screen (the solves: a cutoff)
-    length = model.length_row()
-    best, proven = canonical(cyc), True
-    stage, depth, limit = "shorter", 0, PROBE_DEPTH  # positions up to depth are proven
-    seen: list[tuple[int, ...]] = []
-
-    def ask(screen: bool) -> tuple[tuple[int, ...] | None, bool]:
-        """(a circuit of cost C under the model's bounds now, or None; proven)"""
-        if screen and model.solve_lp(c).x is None:
-            return None, True
-        res, cycles = model.solve_mip(c, deadline, cost - 0.5, exact=True,
-                                      options=LEX_OPTIONS)
-        if res.x is None or len(cycles) != 1:
-            return None, res.status == 2
-        return canonical(cycles[0]), True
-
-    def question(rows, lb, ub, goods=(), screen=False) -> Callable[[], Task]:
-        def put() -> Task:
-            n0 = len(model.extra)
-            keep = (dict(model.lb_fix), dict(model.ub_fix))
-            for t in goods:
-                model.no_good(t)
-            for row, lo, hi in rows:
-                model.add_row(row, lo, hi)
-            model.lb_fix.update(lb)
-            model.ub_fix.update(ub)
-            try:
-                return model.ask(pool, lambda: ask(screen))
-            finally:
-                del model.extra[n0:]
-                model.lb_fix, model.ub_fix = keep
-        return put
-
-    def questions() -> list[tuple[str, int, Callable[[], Task]]]:
-        """(kind, position, put) of every question from here on, in order."""
-        qs = []
-        if stage == "shorter" and len(best) > 2:
-            qs.append(("shorter", 0, question([(length, -np.inf, len(best) - 1)], {}, {})))
-        same_length = [(length, len(best), len(best))]
-        if stage in ("shorter", "root") and best[0] > 0:  # a state below it on the circuit
-            qs.append(("root", 0, question(same_length, {},
-                                           {model.iz + q: 0.0 for q in range(best[0], k)})))
-        r0 = best[0]
-        fix = {model.iz + r0: 1.0}
-        below = {model.iy + i: 0.0 for i in range(r0)}
-        last = min(limit, len(best) - 1)
-        for pos in range(1, last + 1):
-            if pos > depth and any(j not in best[:pos] for j in range(r0 + 1, best[pos])):
-                # one question per position: a circuit of cost C from best[pos - 1] to a
-                # state below best[pos] (every arc to a state at or above it fixed to 0)
-                prev = best[pos - 1]
-                closed = {model.arc_index(prev, j): 0.0 for j in range(k)
-                          if j != prev and (j >= best[pos] or j <= r0)}
-                qs.append(("pos", pos, question(same_length, dict(fix), {**below, **closed},
-                                                screen=True)))
-            fix[model.arc_index(best[pos - 1], best[pos])] = 1.0
-        if last < len(best) - 1:
-            # the tie check: another circuit of cost C with these first states? If none,
-            # best is the first in the canonical order; else probe PROBE_DEPTH further
-            qs.append(("tie", last, question(same_length, fix, below, goods=(best, *seen),
-                                             screen=True)))
-        return qs
-
-    try:
-        with Pool() as pool:
-            while True:
-                if time.perf_counter() > deadline:
-                    proven = False
-                    break
-                qs = questions()
-                if stage == "pos" and qs and qs[0][0] == "tie":
-                    model.progress(f"cost {cost:g}, the tie-break: the first {qs[0][1] + 1} "
-                                   "states proven, any tie with them?")
-                hit = first_decisive(pool, [q[2] for q in qs],
-                                     lambda a: a[0] is not None or not a[1], model.answer)
-                if hit is None:  # no to every one: best is first in the canonical order
-                    break
-                i, (x, ok) = hit
-                if x is None:  # the time ran out (ok is False)
-                    proven = False
-                    break
-                kind, pos, _ = qs[i]
-                if kind == "tie":  # same length and first states
-                    best, x = min(best, x), max(best, x)
-                    seen.append(x)
-                    depth, limit = pos, pos + PROBE_DEPTH
-                else:  # the same first states before pos, a smaller one at pos: ask again
-                    best = x
-                    depth = pos - 1 if kind == "pos" else 0
-                stage = kind if kind != "tie" else "pos"
-        model.unique = proven
-        model.probe_ties = [t for t in seen if t != best] if model.unique else []
-    finally:
-        del model.extra[base:]
-        model.lb_fix, model.ub_fix = fixed
-    return best, True, 0.0, "ok" if proven else "order_limit"  # the cost is proven
+    return best, False, rel_gap(bound, exact_value(model.p, best, lam)), "ok"
 
 
 def _nothing() -> None:
@@ -1119,103 +517,6 @@ def _nothing() -> None:
 def _gap(res) -> float | None:
     return float(res.mip_gap) if getattr(res, "mip_gap", None) is not None else None
 
-
-def _rel_gap(bound: float, value: float) -> float:
-    return abs(bound - value) / max(abs(bound), 1e-9) if math.isfinite(bound) else math.inf
-
-
-def _dinkelbach(model: CycleModel, deadline: float):
-    """max N(x)/D(x) by Dinkelbach: solve max N - lam·D, lam <- N/D, until the max is 0.
-
-    lam starts at the rate of a heuristic circuit (``_ratio_start``) that the model allows,
-    or else at that of the best-cost circuit (a lam = 0 solve, its tie-break skipped), so
-    each lam is the rate of a feasible circuit and the sequence increases to the optimum.
-    Each later solve asks only for a circuit of N - lam·D >= -TIE_SLACK other than the
-    one of rate lam (one level, ``host.gaits.narrowing.floor_solve``, and a no-good): one
-    above the tolerance is a better rate; none proves the last circuit optimal and
-    without a tie (``model.unique``: solve_top needs no tie search); one in between is a
-    tie, which solve_top's tie search then collects. So the proof and the tie search are
-    one solve. Random [-10, 10] with durations, translate+x: the lam = 0 start, whose
-    solve (8 s at K = 32 seed 0) only gave rate 23.9 of the optimum's 51.7, then a
-    solve per rate, the proof and the tie search, took at K = 16 seeds 0-2 6.2/8.9/3.0 s
-    and at K = 32 seeds 0-3 57.7/29.0/27.2/50.3 s; the heuristic start (rate 51.3 in
-    about 0.4 s there) and the merged proof: 1.7/2.7/1.2 s and 18.3/9.4/20.9/19.0 s,
-    the same answers (1-3 solves instead of 5-7); K = 64 seed 0 300 s unproven -> 50 s."""
-    if model.tie_rate is not None:  # the tie search: another circuit of this rate?
-        return _solve_linear(model, model.tie_rate, deadline, -TIE_SLACK, order=False)
-    merged = RATIO_MERGED
-    best = _ratio_start(model, deadline) if merged else None
-    if best is None:  # the first circuit only starts lam: its tie-break does not matter
-        best, proven, _, status = _solve_linear(model, 0.0, deadline, order=False)
-        if best is None or not proven:  # its gap is the cost's, not the rate's
-            return best, proven, None, status
-    lam = true_value(model.p, best)  # the rate, cost / D
-    for _ in range(60):
-        model.progress(f"per second: {lam:.4g} per s reached, is there more?")
-        n0 = len(model.extra)
-        if merged:  # any other circuit that ties or beats it
-            model.no_good(best)
-            floor = -TIE_SLACK
-        else:  # only a better one
-            floor = 1e-9 * max(1.0, abs(lam * model.p.sums(arcs_of(best))[2]))
-        try:
-            cyc, proven, gap, status = _solve_linear(model, lam, deadline, floor,
-                                                     order=False)
-        finally:
-            del model.extra[n0:]
-        value = None
-        if cyc is not None:
-            J, _, D = model.p.sums(arcs_of(cyc))
-            num = float(model.p.task.cost(J))
-            value = num - lam * D
-        if value is not None and value > 1e-9 * max(1.0, abs(num)):
-            bound = _rate_bound(model, lam)
-            best, lam = cyc, num / D  # a better rate
-            if not proven:
-                return best, False, None if bound is None else _rel_gap(bound, lam), "ok"
-            continue
-        if cyc is None and status == "limit" or cyc is not None and not proven:
-            bound = _rate_bound(model, lam)  # the time ran out
-            return best, False, None if bound is None else _rel_gap(bound, lam), "ok"
-        # nothing else reaches the tie slack (no tie: no tie search), or a tie
-        model.unique = merged and (value is None or value < -TIE_SLACK)
-        model.probe_ties = []
-        return best, True, 0.0, "ok"
-    return best, False, None, "ok"
-
-
-def _rate_bound(model: CycleModel, lam: float) -> float | None:
-    """A bound on every circuit's rate when the last solve of N - lam·D stopped at its
-    time limit with bound U (over the circuits it searched; the one of rate lam has
-    value 0): rate = lam + (N - lam·D)/D <= lam + max(U, 0)/D_min, with D_min = 2 x the
-    shortest transition time (a circuit has at least two)."""
-    if model.dual_bound is None:
-        return None
-    d_min = 2.0 * float(model.p.dur[~np.eye(model.k, dtype=bool)].min())
-    return lam + max(model.dual_bound, 0.0) / d_min
-
-
-def ratio_start_deadline(k: int, deadline: float) -> float:
-    """When the rate heuristic's start must end: RATIO_START_S + K/64 s from now, or a
-    tenth of the time left to ``deadline``."""
-    now = time.perf_counter()
-    return now + min(RATIO_START_S + k * RATIO_START_PER_K, 0.1 * max(deadline - now, 0.0))
-
-
-def _ratio_start(model: CycleModel, deadline: float) -> tuple[int, ...] | None:
-    """The best-rate circuit of the heuristic (``host.gaits.heuristic``) that the model
-    allows (no-goods and caps), by ``ratio_start_deadline``."""
-    p = model.p
-    if p.k < 3:
-        return None
-    for cyc in best_ratio_circuits(p.T, p.task.a, p.task.b, p.dur,
-                                   ratio_start_deadline(p.k, deadline)):
-        if narrowing.allows(model, narrowing.solution_of(model, cyc)):
-            return cyc
-    return None
-
-
-Progress = Callable[[str], None]
 
 
 __all__ = ["CycleModel", "MilpOutcome", "Progress", "solve_top"]

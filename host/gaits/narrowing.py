@@ -87,7 +87,7 @@ from host.gaits.heuristic import best_circuit
 from host.gaits.parallel import Pool, Task
 
 if TYPE_CHECKING:
-    from host.gaits.milp import CycleModel
+    from host.gaits.model import CycleModel
 
 HAM_MIN_K = 17  # above the lexicographic solve's range (LEX_MAX_K = 16)
 LEVELS_MIN_K = 48

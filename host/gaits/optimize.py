@@ -28,7 +28,7 @@ from host.rewards import Rewards
 from host.states import check_state, state_index
 
 if TYPE_CHECKING:
-    from host.gaits.milp import Progress
+    from host.gaits.model import Progress
 
 AUTO_ENUMERATE_MAX_K = 8
 METHODS = ("auto", "enumerate", "milp")

@@ -49,7 +49,7 @@ from host.gaits.circuits import arcs_of
 from host.gaits.objective import Problem
 
 if TYPE_CHECKING:
-    from host.gaits.milp import Progress
+    from host.gaits.model import Progress
 
 TOL = 1e-7
 MAX_SOLVES = 200
@@ -63,7 +63,8 @@ PRUNE = True  # off: no heuristic start, every interval solved in full (the benc
 
 def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
                    progress: Progress):
-    from host.gaits.milp import MilpOutcome, true_value
+    from host.gaits.milp import MilpOutcome
+    from host.gaits.model import true_value
 
     t0 = time.perf_counter()
     deadline = t0 + (time_limit if time_limit is not None else 1e9)
@@ -134,7 +135,8 @@ def _rate_start(problem: Problem, exclude: list, deadline: float):
     """(rate, circuit) of the best allowed heuristic circuit for the rate with the risk,
     or (0, None): with lam = 0 the first solve is the risk's plain solve."""
     from host.gaits.heuristic import best_ratio_circuits
-    from host.gaits.milp import ratio_start_deadline, true_value
+    from host.gaits.model import true_value
+    from host.gaits.ratio import ratio_start_deadline
 
     if problem.k < 3:
         return 0.0, None
@@ -319,7 +321,7 @@ def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadl
     by more than TOL (relative) matters: one level at that value (the arcs fixed that
     such a circuit cannot use), and none found prunes the interval. ``strict``: a chord
     value equal to ``best_val`` matters too (the tie search's floor)."""
-    from host.gaits.milp import CycleModel
+    from host.gaits.model import CycleModel
     from host.gaits.narrowing import floor_solve
 
     m = CycleModel(problem, mtz=True)
@@ -354,7 +356,7 @@ def _rate_ties(problem: Problem, found: list, deadline: float):
     TIE_TOL of lam makes it at least -TIE_TOL·max(1, |lam|)·D_max, D_max the longest cycle
     time any circuit can have, so no tie is missed."""
     from host.gaits.circuits import canonical
-    from host.gaits.milp import true_value
+    from host.gaits.model import true_value
     from host.gaits.result import TIE_TOL
 
     best = found[-1]

@@ -19,7 +19,7 @@ from contextlib import contextmanager
 
 import networkx as nx
 
-from host.gaits import milp, optimize
+from host.gaits import milp, optimize, ratio
 from host.gaits.baseline import solve_mtz
 from host.gaits.circuits import circuits
 from host.gaits.objective import Objective, build_problem
@@ -231,7 +231,7 @@ def _risk_rows() -> list[tuple[str, str, str]]:
 
 def _per_second_rows() -> list[tuple[str, str, str]]:
     """--per-second (Dinkelbach) at K = 16 and 32, next to the same instance in this run
-    without the heuristic start and the merged proof (``milp.RATIO_MERGED`` off: the
+    without the heuristic start and the merged proof (``ratio.RATIO_MERGED`` off: the
     best-cost circuit's rate first, the tie search apart) and the plain cost's solve."""
     rows = []
     for m, seed in ((4, 0), (5, 0)):
@@ -242,11 +242,11 @@ def _per_second_rows() -> list[tuple[str, str, str]]:
                             time_limit=300)
 
         t, res = _timed(solve)
-        milp.RATIO_MERGED = False
+        ratio.RATIO_MERGED = False
         try:
             tb, base = _timed(solve)
         finally:
-            milp.RATIO_MERGED = True
+            ratio.RATIO_MERGED = True
         tc, _ = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
                                             time_limit=300))
         state = "proven optimal" if res.optimal else f"gap {res.gap}"

@@ -138,7 +138,7 @@ def test_native_stdout_goes_to_stderr_while_highs_runs(capfd) -> None:
     # scipy's HiGHS prints a stray debug line on fd 1 on some MIPs; --json must stay JSON
     import os
 
-    from host.gaits.milp import native_stdout_to_stderr
+    from host.gaits.model import native_stdout_to_stderr
 
     print("before", flush=True)
     with native_stdout_to_stderr():

@@ -16,6 +16,7 @@ from scipy.optimize import OptimizeResult
 
 from host.gaits import TASKS, milp, narrowing, optimize
 from host.gaits.circuits import arcs_of
+from host.gaits.model import SEPARATION_SHARE
 from host.gaits.objective import Objective, build_problem
 from host.gaits.tasks import get_task
 from host.synthetic import random_rewards
@@ -122,7 +123,7 @@ def test_the_lp_separation_leaves_the_solves_after_it_their_time() -> None:
     assert model.lp_solves == 0 and not model.cuts
     bound = model.separate_lp(c, time.perf_counter() + 600.0)
     assert bound is not None and model.lp_solves > 1 and model.cuts
-    assert 0 < milp.SEPARATION_SHARE < 1
+    assert 0 < SEPARATION_SHARE < 1
 
 
 def _satisfies(model: milp.CycleModel, v: np.ndarray) -> bool:

@@ -12,6 +12,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from host.gaits import TASKS, milp, optimize
+from host.gaits import probing as phase_two
 from host.rewards import Rewards
 from host.states import all_states
 from tests.gaits.test_milp_lexicographic import WEIGHTS, agree, rewards_from
@@ -25,13 +26,13 @@ def probing(monkeypatch: pytest.MonkeyPatch, request: pytest.FixtureRequest) -> 
     monkeypatch.setenv("MANDUCA_SOLVE_WORKERS", request.param)
     monkeypatch.setattr(milp, "LEX_MAX_K", 1)
     calls: list[int] = []
-    real = milp._least_key_probing
+    real = phase_two.least_key_probing
 
     def spy(*a, **kw):
         calls.append(1)
         return real(*a, **kw)
 
-    monkeypatch.setattr(milp, "_least_key_probing", spy)
+    monkeypatch.setattr(phase_two, "least_key_probing", spy)
     return calls
 
 
@@ -44,7 +45,7 @@ def test_probing_gives_enumerations_answer(probing: list[int], seed: int, m: int
     """Small ranges tie a lot (and put roots above 0); depth 40 probes every position."""
     r = rewards_from(seed, m, -lo, lo)
     with pytest.MonkeyPatch.context() as mp:
-        mp.setattr(milp, "PROBE_DEPTH", depth)
+        mp.setattr(phase_two, "PROBE_DEPTH", depth)
         for task in TASKS:
             agree(r, 1, task=task)
         agree(r, 3, task="translate+x")
@@ -63,7 +64,7 @@ def test_all_tied_deepens_to_the_first_circuit(probing: list[int],
     """Every transition +1 on x (integral): all 5040 Hamiltonian circuits of K = 8 tie at
     cost 8, so each tie check finds another and the probes go one state deeper each time
     (PROBE_DEPTH = 1), down to the canonical first: the states in order."""
-    monkeypatch.setattr(milp, "PROBE_DEPTH", 1)
+    monkeypatch.setattr(phase_two, "PROBE_DEPTH", 1)
     k = 8
     T = {"Tx": np.ones((k, k)) - np.eye(k), "Ty": np.zeros((k, k)),
          "Ttheta": np.zeros((k, k))}
