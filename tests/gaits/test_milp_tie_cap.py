@@ -42,19 +42,24 @@ def test_an_uncapped_tie_search_is_proven_in_json() -> None:
 
 
 
-def _limit_after_the_cost(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Every HiGHS solve after the cost is proven (phase two's probes, the tie search)
-    ends as at a time limit: no circuit, status 1."""
+def _limit_when(monkeypatch: pytest.MonkeyPatch, when) -> None:
+    """Every HiGHS solve of a model for which ``when(model)`` holds ends as at a time
+    limit: no circuit, status 1."""
     real = milp.CycleModel.solve_mip
 
     def limited(self, c, deadline, cutoff=None, exact=False, options=None):
-        if self.cost_proven_at is not None:
+        if when(self):
             res, _ = real(self, c, time.perf_counter() + 1e3, cutoff, exact, options)
             res.x, res.status = None, 1
             return res, []
         return real(self, c, deadline, cutoff, exact, options)
 
     monkeypatch.setattr(milp.CycleModel, "solve_mip", limited)
+
+
+def _limit_after_the_cost(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every solve after the cost is proven (phase two's probes, the tie search)."""
+    _limit_when(monkeypatch, lambda model: model.cost_proven_at is not None)
 
 
 @pytest.mark.parametrize("where", ["probing", "tie search"])
@@ -86,18 +91,8 @@ def test_time_limit_before_the_top_n_are_found_is_not_optimal(
 
 
 def _limit_after_the_first(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Every HiGHS solve after the first gait is proven and kept (the runners-up's) ends
-    as at a time limit: no circuit, status 1."""
-    real = milp.CycleModel.solve_mip
-
-    def limited(self, c, deadline, cutoff=None, exact=False, options=None):
-        if self.ceiling is not None:
-            res, _ = real(self, c, time.perf_counter() + 1e3, cutoff, exact, options)
-            res.x, res.status = None, 1
-            return res, []
-        return real(self, c, deadline, cutoff, exact, options)
-
-    monkeypatch.setattr(milp.CycleModel, "solve_mip", limited)
+    """Every solve after the first gait is proven and kept (the runners-up's)."""
+    _limit_when(monkeypatch, lambda model: model.ceiling is not None)
 
 
 def test_a_time_limit_on_a_runner_up_keeps_the_best_proven(
