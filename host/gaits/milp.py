@@ -1,6 +1,12 @@
 """Exact gait optimisation at any K: a MILP over the arcs, solved with HiGHS
 (``scipy.optimize.milp``), single cycle by lazy connectivity cuts.
 
+This module puts the solves together (``solve_top``: --top N, the lexicographic solve,
+the two phases, the tie search) and keeps what was measured. The parts: the model and
+its cuts in ``host.gaits.model``, phase one's narrowing in ``host.gaits.narrowing``,
+phase two's probes in ``host.gaits.probing``, --per-second in ``host.gaits.ratio``,
+--risk in ``host.gaits.risk``, the second core in ``host.gaits.parallel``.
+
 Model (maximise; self-loops are standing still and are left out):
 
 * x_ij in {0, 1} for each transition i -> j (i != j), y_i = out-degree = in-degree of i
