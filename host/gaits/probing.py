@@ -21,7 +21,7 @@ PROBE_DEPTH = 3  # >= 1: after a tie check finds a tie, the probes must go deepe
 
 
 def least_key_probing(model: CycleModel, c: np.ndarray, cyc: tuple[int, ...],
-                       deadline: float):
+                      deadline: float):
     """Phase two by probing: the least (length, root, second state) among the circuits of
     cyc's proven optimal cost C, by yes/no questions, each a solve of the cost itself
     (cutoff C) under a few fixed bounds: a circuit of cost C that is shorter? (asked
