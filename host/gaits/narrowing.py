@@ -39,7 +39,11 @@ of that cost, so phase two (the tie-break) keeps them.
   above too; phase two then keeps the fixings of the cost found. K = 64 seed 3, phase
   one 93 -> 50-61 s (level 629's refutation, 23-29 s, beside level 627's circuit, 21 s;
   level 628 alone took 67-70 s), in all 155 -> 111-133 s (make bench: 108.9 s against
-  217.6 s with one worker, in the same run). Between those bounds, the
+  217.6 s with one worker, in the same run). Left out: the third level below the LP
+  bound asked before the second (levels 0, 1, 3, 2, ...: the deeper question holds the
+  one it skips): K = 64 seeds 0-7 phase one 62.4 s in all against 68.5 s (seed 3 37.8
+  -> 24.4 s, seed 4 18.9 -> 26.1 s), the whole solves 161 s against 152 s; K = 32 seeds
+  0-7 71 s against 82 s; one run each, within the noise. Between those bounds, the
   Hamiltonian split and the levels race (``_race``): per seed either may be far
   faster (K = 32 seeds 0-7, one worker each, CPU s: split 12.2/3.4/6.5/5.3/31.9/10.8/
   8.8/10.0, levels 25.9/4.8/3.3/1.7/51.3/9.1/10.7/14.8; the race 13.5/3.7/3.1/2.1/29.6/
