@@ -55,9 +55,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "(sd, p_beats_still, p_beats_runner_up, min_trials, clear: p_beats_still >= "
                    "0.95; null without them)")
     p.add_argument("--method", default="auto", choices=METHODS,
-                   help="auto (enumerate up to K = 8, else MILP), enumerate, milp")
+                   help="auto (enumerate up to K = 8; above, the branch and bound for "
+                        "the plain cost, the MILP for --risk, --max-std, --per-second), "
+                        "enumerate (K <= 10), bnb (branch and bound on assignment bounds, "
+                        "in C, K <= 128), milp (HiGHS, any objective)")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
-                   help="MILP time limit in seconds; reports the gap when reached")
+                   help="time limit of the exact search (bnb or milp) in seconds; "
+                        "reports the gap when reached")
     p.add_argument("--weights", default=None, help="custom cost, e.g. x=1,y=-1,theta=-1")
     p.add_argument("--per-second", action="store_true",
                    help="maximise cost per second of cycle time (needs duration_s)")

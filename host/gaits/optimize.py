@@ -1,10 +1,12 @@
 """``optimize()``: the best periodic gait for a task (paper Eqs. J_L, S_T, S_R and beyond).
 
 ``method="enumerate"`` scores every elementary circuit (K <= 10); ``"milp"`` solves
-exactly at any K (``host.gaits.milp``); ``"auto"`` enumerates up to K = 8 and
-solves the MILP above. Both rank with the same tie-break: equal costs (within
-``TIE_TOL``) go to fewer transitions, then to the canonical order (each circuit
-rotated to start at its smallest state index, compared lexicographically).
+exactly at any K (``host.gaits.milp``); ``"bnb"`` solves the plain task cost exactly
+by branch and bound in C (``host.gaits.bnb``, K <= 128); ``"auto"`` enumerates up to
+K = 8 and above it takes the branch and bound where it applies (no --risk, --max-std or
+--per-second, its library built), else the MILP. All rank with the same tie-break:
+equal costs (within ``TIE_TOL``) go to fewer transitions, then to the canonical order
+(each circuit rotated to start at its smallest state index, compared lexicographically).
 """
 
 from __future__ import annotations
@@ -15,7 +17,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from host.errors import UsageError
-from host.gaits import heuristic, native
+from host.gaits import bnb, heuristic, native
 from host.gaits.circuits import ENUMERATE_MAX_K, arcs_of, canonical, circuit_count
 from host.gaits.confidence import describe as describe_confidence
 from host.gaits.confidence import gait_confidence
@@ -31,7 +33,7 @@ if TYPE_CHECKING:
     from host.gaits.model import Progress
 
 AUTO_ENUMERATE_MAX_K = 8
-METHODS = ("auto", "enumerate", "milp")
+METHODS = ("auto", "enumerate", "milp", "bnb")
 
 
 def resolve_task(task: str, weights: str | dict[str, float] | None) -> Task:
@@ -54,9 +56,15 @@ def optimize(rewards: Rewards, task: str = "translate+x", top: int = 5, method: 
                          f"this robot has K = {k} ({circuit_count(k):.3g} circuits)",
                          "use --method milp or auto, which solve exactly at any K")
     use_enum = method == "enumerate" or (method == "auto" and k <= AUTO_ENUMERATE_MAX_K)
+    used = "enumerate" if use_enum else _exact_method(method, problem)
     if use_enum:
         gaits, productive, optimal, gap, stats = _by_enumeration(rewards, problem, top)
         cands = [g.indices for g in gaits]
+    elif used == "bnb":
+        out = bnb.solve_top(problem, top, time_limit, progress)
+        cands, productive, optimal, gap, stats = out.cycles, None, out.optimal, out.gap, \
+            out.stats
+        gaits = [_gait(rewards, problem, c) for c in cands]
     else:
         cands, productive, optimal, gap, stats = _by_milp(problem, top, time_limit, progress)
         gaits = [_gait(rewards, problem, c) for c in cands]
@@ -70,7 +78,7 @@ def optimize(rewards: Rewards, task: str = "translate+x", top: int = 5, method: 
     places = len(ranked) if optimal else \
         next((n for n, g in enumerate(ranked) if g.indices not in proven), len(ranked))
     res = OptimizeResult(objective.task.name, circuit_count(k), productive, best, ranked,
-                         "enumerate" if use_enum else "milp", optimal, gap,
+                         used, optimal, gap,
                          objective.describe(), [], se2_best, stats, proven_places=places)
     if res.moves and not (objective.risk or objective.per_second):  # the plain cost's
         res.confidence = gait_confidence(rewards, objective.task, best.indices,
@@ -104,6 +112,17 @@ def _check_args(top: int, method: str, time_limit: float | None) -> None:
     if time_limit is not None and not (math.isfinite(time_limit) and time_limit > 0):
         raise UsageError(f"--time-limit {time_limit!r} must be a positive number of seconds",
                          "e.g. --time-limit 30")
+
+
+def _exact_method(method: str, problem: Problem) -> str:
+    """"bnb" or "milp" for --method bnb, milp or auto above the enumeration."""
+    if method == "milp":
+        return "milp"
+    why = bnb.why_not(problem)
+    if method == "bnb" and why is not None:
+        raise UsageError(f"--method bnb cannot solve this: {why}",
+                         "use --method milp (or auto, which picks it)")
+    return "bnb" if why is None else "milp"
 
 
 def _by_enumeration(rewards: Rewards, problem: Problem, n: int):
@@ -194,9 +213,15 @@ def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> 
         state = "proven optimal" if res.optimal else f"time limit reached{gap}" if not n \
             else (f"places 1-{n}" if n > 1 else "the best") + \
             f" proven optimal; time limit reached at place {n + 1}{gap}"
-        lines.append(f"Exact MILP (HiGHS) over all circuits, cost {res.objective}: {state}"
-                     f" ({res.stats.get('solves', '?')} solves, "
-                     f"{res.stats.get('cuts', 0)} subtour cuts).")
+        if res.method == "bnb":
+            lines.append(f"Exact branch and bound (Lagrangian assignment bounds, in C) over "
+                         f"all circuits, cost {res.objective}: {state} "
+                         f"({res.stats.get('nodes', 0):,} nodes, "
+                         f"{res.stats.get('searches', 0)} searches).")
+        else:
+            lines.append(f"Exact MILP (HiGHS) over all circuits, cost {res.objective}: "
+                         f"{state} ({res.stats.get('solves', '?')} solves, "
+                         f"{res.stats.get('cuts', 0)} subtour cuts).")
         how = NARROWING_LINES.get(res.stats.get("narrowing", "none"))
         if how:
             lines.append(how.format(k=k, n=res.stats.get("level_solves", 0)))

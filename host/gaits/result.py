@@ -58,7 +58,7 @@ class OptimizeResult:
     productive: int | None  # circuits that beat standing still (None when not enumerated)
     best: Gait  # states == [] when nothing beats standing still
     ranked: list[Gait]
-    method: str  # "enumerate" or "milp"
+    method: str  # "enumerate", "bnb" or "milp"
     optimal: bool
     gap: float | None  # relative MIP gap (0 when proven optimal)
     objective: str = ""

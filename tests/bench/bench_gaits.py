@@ -1,11 +1,14 @@
 """Gait optimiser figures (issues #6 and #7).
 
 * optimise K = 4 and K = 8 against the plain networkx enumerate-and-score loop;
-* the exact MILP at K = 16, 32, 64 (random integer matrices in [-10, 10]) against a
-  straightforward rooted-MTZ model in HiGHS, both measured here in this run, and above
-  K = 16 against itself with one worker (no second core for its side-by-side questions);
-* real-valued rewards like learned means (the M-limb generator) at K = 32 and 64, with
-  and without the non-integral levels.
+* the exact searches at K = 16, 32, 64 (random integer matrices in [-10, 10]): the
+  branch and bound (host.gaits.bnb, what ``auto`` runs) next to the MILP and a
+  straightforward rooted-MTZ model in HiGHS, all measured here in this run, the MILP
+  above K = 16 also with one worker (no second core for its side-by-side questions);
+  the two exact methods must return the same gait;
+* --top 5 at K = 32 and 64, branch and bound against the MILP;
+* real-valued rewards like learned means (the M-limb generator) at K = 32 and 64: the
+  branch and bound, the MILP with and without the non-integral levels.
 
 Adaptive learning is in bench_adaptive.py.
 """
@@ -144,6 +147,12 @@ def _milp_rows() -> list[tuple[str, str, str]]:
         for seed in seeds:
             r = random_rewards(m, 2, seed=seed)
             k = r.K
+            b_times, b_cost = [], []
+            for _ in range(repeat):
+                t, rb = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="bnb",
+                                                    time_limit=300))
+                b_times.append(t)
+                b_cost.append(rb.stats.get("cost_seconds") or t)
             times, cost_times = [], []
             for _ in range(repeat):
                 t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
@@ -159,14 +168,41 @@ def _milp_rows() -> list[tuple[str, str, str]]:
                 assert res1.best.states == res.best.states
                 base += (f"; one worker (MANDUCA_SOLVE_WORKERS=1): {t1:.2f} s, phase one "
                          f"narrowed: {res1.stats.get('narrowing', 'none')}")
-            state = "proven optimal" if res.optimal else f"gap {res.gap}"
+            agree = "the same gait" if rb.best.indices == res.best.indices or not \
+                (rb.optimal and res.optimal) else "A DIFFERENT GAIT"
+            state = "proven optimal" if rb.optimal else f"gap {rb.gap}"
+            mstate = "proven" if res.optimal else f"gap {res.gap}"
             best = f"min of {repeat}" if repeat > 1 else "one run"
-            rows.append((f"MILP K={k} seed {seed} random [-10,10] translate+x",
-                         f"{min(times):.2f} s ({best}), {state} with the enumeration's "
-                         f"tie-break (the cost alone proven at {min(cost_times):.2f} s), "
-                         f"cost {res.best.cost:g}, {len(res.best.states)} states, "
-                         f"phase one narrowed: {res.stats.get('narrowing', 'none')}",
-                         f"{base}; goal {GOAL_S[k]:g} s"))
+            rows.append((f"exact K={k} seed {seed} random [-10,10] translate+x",
+                         f"branch and bound {min(b_times):.2f} s ({best}), {state} with "
+                         f"the enumeration's tie-break (the cost at {min(b_cost):.2f} s), "
+                         f"{rb.stats.get('nodes', 0):,} nodes, {rb.stats.get('searches')} "
+                         f"searches; cost {rb.best.cost:g}, {len(rb.best.states)} states",
+                         f"MILP {min(times):.2f} s ({mstate}, the cost at "
+                         f"{min(cost_times):.2f} s, {agree}); {base}; goal {GOAL_S[k]:g} s"))
+    return rows
+
+
+def _top_rows() -> list[tuple[str, str, str]]:
+    """--top 5, the CLI's default, at K = 32 (seeds 0-3; the MILP on seed 0) and 64."""
+    rows = []
+    for m, seed, with_milp in ((5, 0, True), (5, 1, False), (5, 2, False), (5, 3, False),
+                               (6, 0, False)):
+        r = random_rewards(m, 2, seed=seed)
+        t, rb = _timed(lambda r=r: optimize(r, "translate+x", top=5, method="bnb",
+                                            time_limit=600))
+        t1, _ = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="bnb",
+                                            time_limit=600))
+        other = f"--top 1: {t1:.2f} s"
+        if with_milp:
+            tm, rm = _timed(lambda r=r: optimize(r, "translate+x", top=5, method="milp",
+                                                 time_limit=600))
+            same = [g.indices for g in rm.ranked] == [g.indices for g in rb.ranked]
+            other += (f"; MILP --top 5: {tm:.2f} s (x{tm / t:.0f}), "
+                      f"{'the same five' if same else 'OTHER GAITS'}")
+        rows.append((f"bnb K={r.K} seed {seed} --top 5",
+                     f"{t:.2f} s, {'proven' if rb.optimal else 'not proven'}, costs "
+                     f"{', '.join(f'{g.cost:g}' for g in rb.ranked)}", other))
     return rows
 
 
@@ -179,8 +215,11 @@ def _real_rows() -> list[tuple[str, str, str]]:
     rows = []
     for m, seed in ((5, 0), (5, 1), (6, 0), (6, 1)):
         r = limb_rewards(m, 2, seed=seed)
+        tb, rb = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="bnb",
+                                             time_limit=300))
         t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
                                              time_limit=300))
+        assert rb.best.indices == res.best.indices or not (rb.optimal and res.optimal)
         narrowing.REAL_LEVELS = False
         try:
             tp, plain = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
@@ -189,11 +228,12 @@ def _real_rows() -> list[tuple[str, str, str]]:
             narrowing.REAL_LEVELS = True
         assert plain.best.states == res.best.states
         state = "proven optimal" if res.optimal else f"gap {res.gap}"
-        rows.append((f"MILP K={r.K} seed {seed} M-limb real-valued translate+x",
-                     f"{t:.2f} s, {state} with the tie-break, cost {res.best.cost:.6g}, "
-                     f"{res.stats.get('level_solves', 0)} level solves",
-                     f"without the levels: {tp:.2f} s (x{tp / t:.1f}); goal "
-                     f"{GOAL_S[r.K]:g} s"))
+        rows.append((f"exact K={r.K} seed {seed} M-limb real-valued translate+x",
+                     f"branch and bound {tb:.2f} s, "
+                     f"{'proven optimal' if rb.optimal else 'not proven'}, cost "
+                     f"{rb.best.cost:.6g}",
+                     f"MILP {t:.2f} s ({state}, {res.stats.get('level_solves', 0)} level "
+                     f"solves), without the levels: {tp:.2f} s; goal {GOAL_S[r.K]:g} s"))
         if r.K == 64 and seed == 0:  # the CLI's default --top 5
             t5, res5 = _timed(lambda r=r: optimize(r, "translate+x", top=5, method="milp",
                                                    time_limit=600))
@@ -260,8 +300,8 @@ def _per_second_rows() -> list[tuple[str, str, str]]:
 
 
 def run() -> list[tuple[str, str, str]]:
-    return (_enumeration_rows() + _heuristic_rows() + _milp_rows() + _real_rows() + _risk_rows()
-            + _per_second_rows())
+    return (_enumeration_rows() + _heuristic_rows() + _milp_rows() + _top_rows() + _real_rows()
+            + _risk_rows() + _per_second_rows())
 
 
 if __name__ == "__main__":

@@ -58,16 +58,19 @@ def test_multi_limb_files(tmp_path: Path, capsys, m: int, p: int) -> None:
     code, out, _ = run(capsys, "optimize", str(f), "--json", "--top", "2")
     d = json.loads(out)
     assert code == 0 and d["optimal"]
-    assert d["method"] == ("milp" if p**m > 8 else "enumerate")
+    assert d["method"] == ("bnb" if p**m > 8 else "enumerate")
     assert all(len(s) == m for s in d["best"]["states"])
 
 
-def test_time_limit_reports_the_gap(tmp_path: Path, capsys) -> None:
+@pytest.mark.parametrize("method, m", [("milp", 5), ("bnb", 6)])
+def test_time_limit_reports_the_gap(tmp_path: Path, capsys, method: str, m: int) -> None:
     f = tmp_path / "r.json"
-    save(random_rewards(5, 2, seed=0), f)
-    code, out, _ = run(capsys, "optimize", str(f), "--json", "--top", "1", "--time-limit", "0.5")
+    save(random_rewards(m, 2, seed=0), f)
+    code, out, _ = run(capsys, "optimize", str(f), "--json", "--top", "1", "--time-limit", "0.5",
+                       "--method", method)
     d = json.loads(out)
-    assert code == 0 and d["optimal"] is False and d["method"] == "milp"
+    assert code == 0 and d["optimal"] is False and d["method"] == method
+    assert d["gap"] > 0 and d["proven_places"] == 0
 
 
 def test_per_second_time_limit_in_text_and_json(tmp_path: Path, capsys) -> None:

@@ -1,0 +1,334 @@
+"""Exact gait optimisation by branch and bound on Lagrangian assignment bounds, in C.
+
+``manduca optimize --method bnb`` (and ``auto`` above K = 8 for the plain task cost:
+no --risk, --max-std or --per-second, which stay with the MILP of ``host.gaits.milp``).
+The search itself is ``host/gaits/csrc/bnb.c`` (built as ``build/host/libmanduca_bnb.so``
+by ``make host-native``); this module asks it the questions that make up an answer:
+
+1. **The best costs.** One search with a pool of the N best circuits, started from the
+   heuristic's circuit (``host.gaits.heuristic``). Its bound: for every |lam_L| <= b_L,
+   -b_L |J_L| <= lam_L J_L, and a circuit (the other states left out) is one assignment
+   of the states to their successors, so the assignment problem on the weights
+   (a + lam).T bounds every circuit; subgradient steps choose lam per node. Branching
+   splits on a cycle of the assignment (Carpaneto and Toth). With integral data a node
+   is pruned when its bound is below the pool's last cost + 1, which proves every
+   cost of the pool; what ties with the last may be missing.
+2. **The tie-break** (integral data, the last cost C of the pool): the enumeration's
+   order (fewer transitions, then the canonical sequence) among the circuits of cost C,
+   by yes/no questions, each a search that stops at its first circuit of cost >= C (the
+   circuits of higher cost, and those already placed, excluded):
+
+   * a shorter circuit? For a circuit through all K states, one question per state s:
+     states below s visited, s left out (each is answered at the root at K = 64: the
+     assignment bound without one state falls below C; one question with the length
+     in the bound's multipliers took 8-340 s there). For shorter ones, at most L - 1
+     transitions, then again with the shorter length if one is found;
+   * a smaller first state s (the states below s left out, s visited)?
+   * then position by position: the states before it fixed as the incumbent's, the
+     next one a smaller state j (one question per j)? A "yes" gives a new incumbent
+     that follows the old one up to there, and the questions go on after it.
+
+   With real-valued data the first search prunes below the last cost (ties within
+   TIE_TOL are then all in its reach), so it is the whole answer.
+
+Measured (random [-10, 10], translate+x; the bench prints it next to the MILP): the
+tie-break probes took 0.01-0.4 s at K = 32 and 0.3-18 s at K = 64; one search that
+orders ties itself (pruning at C, not C + 1) took 109 s and more than 480 s on K = 64
+seeds 0 and 1, against 4.4 and 25 s for the two steps. A search that prunes by the
+tie-break key as well (the forced arcs along the incumbent's sequence, then a larger
+state) took 14-54 s where the probes took 1.5-18 s.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import functools
+import math
+import os
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from host.gaits.circuits import canonical
+from host.gaits.objective import Problem
+from host.gaits.result import TIE_TOL
+
+LIB_PATH = Path(__file__).resolve().parents[2] / "build" / "host" / "libmanduca_bnb.so"
+MAX_K = 128  # BNB_MAX_K
+EXCLUDE_MAX = 512  # BNB_EXCLUDE_MAX
+VERSION = 1  # BNB_VERSION
+STATS = ("nodes", "assignments", "augmentations", "pruned_first", "max_depth")
+ERRORS = {-1: "k outside [2, 128]", -2: "an argument out of range", -3: "out of memory",
+          -4: "a starting circuit outside the region"}
+DONE, LIMIT = 0, 2
+STOP_FIRST = 1
+STRICT = 1.0 - 1e-6  # integral costs: prune below the last cost + 1
+TIE = -1e-6  # ... or below the last cost itself
+
+_i32p = np.ctypeslib.ndpointer(np.int32, flags="C_CONTIGUOUS")
+_f64p = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
+_u8p = np.ctypeslib.ndpointer(np.uint8, flags="C_CONTIGUOUS")
+_i64p = np.ctypeslib.ndpointer(np.int64, flags="C_CONTIGUOUS")
+
+
+@functools.lru_cache(maxsize=1)
+def library() -> ctypes.CDLL | None:
+    """The loaded library, or None (not built, another version, or MANDUCA_NO_NATIVE)."""
+    if os.environ.get("MANDUCA_NO_NATIVE"):
+        return None
+    try:
+        lib = ctypes.CDLL(str(LIB_PATH))
+    except OSError:
+        return None
+    lib.bnb_version.restype = ctypes.c_int
+    if lib.bnb_version() != VERSION:
+        return None
+    lib.bnb_search.restype = ctypes.c_int
+    lib.bnb_search.argtypes = [
+        ctypes.c_int, ctypes.c_int, _f64p, _f64p, _f64p,  # k, axes, T, a, b
+        _u8p, _i32p, ctypes.c_int,  # region, forced, max_len
+        _i32p, _i32p, ctypes.c_int,  # exclude, exclude_len, n_exclude
+        _i32p, _i32p, _f64p, ctypes.c_int, _i32p,  # pool, pool_len, pool_cost, cap, n
+        ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_int,  # floor .. flags
+        ctypes.c_double, ctypes.c_int64, _f64p, _i64p]  # budget, max_nodes, bound, stats
+    return lib
+
+
+def why_not(problem: Problem) -> str | None:
+    """None when the branch and bound solves this problem, else why not."""
+    o = problem.objective
+    if o.risk or o.max_std is not None or o.per_second:
+        return "--risk, --max-std and --per-second are solved by the MILP (--method milp)"
+    if not 2 <= problem.k <= MAX_K:
+        return f"it handles K = 2 to {MAX_K} states"
+    if library() is None:
+        return f"{LIB_PATH.name} is not loaded (`make host-native` builds it)"
+    return None
+
+
+@dataclass
+class Region:
+    """What a search may use: banned (1) / required (2) states, forbidden arcs, forced
+    arcs, at most max_len transitions."""
+
+    k: int
+    cells: np.ndarray = field(init=False)
+    forced: np.ndarray = field(init=False)
+    max_len: int = 0
+
+    def __post_init__(self) -> None:
+        self.cells = np.zeros((self.k, self.k), dtype=np.uint8)
+        self.forced = -np.ones(self.k, dtype=np.int32)
+        self.max_len = self.max_len or self.k
+
+    def ban(self, states) -> Region:
+        for s in states:
+            self.cells[s, s] = 1
+        return self
+
+    def require(self, states) -> Region:
+        for s in states:
+            self.cells[s, s] = 2
+        return self
+
+    def force_path(self, path) -> Region:
+        for i, j in zip(path, path[1:], strict=False):
+            self.forced[i] = j
+        return self
+
+
+@dataclass
+class Search:
+    """One call's answer: the pool (canonical circuits, best first, with their costs),
+    whether it was complete, and the open bound when it was not."""
+
+    pool: list[tuple[tuple[int, ...], float]]
+    complete: bool
+    bound: float
+    stats: dict
+
+
+class Solver:
+    """The searches of one problem, with their counters and a deadline."""
+
+    def __init__(self, problem: Problem, deadline: float):
+        lib = library()
+        if lib is None:
+            raise RuntimeError(f"{LIB_PATH} is not loaded: run `make host-native`")
+        self.lib = lib
+        self.p = problem
+        self.k = problem.k
+        self.T = np.ascontiguousarray(problem.T, dtype=np.float64)
+        self.a = np.ascontiguousarray(problem.task.a, dtype=np.float64)
+        self.b = np.ascontiguousarray(problem.task.b, dtype=np.float64)
+        self.deadline = deadline
+        self.searches = 0
+        self.totals = dict.fromkeys(STATS, 0)
+        self.integral = bool(np.all(np.abs(self.T - np.round(self.T)) < 1e-9)
+                             and np.all(self.a == np.round(self.a))
+                             and np.all(self.b == np.round(self.b)))
+
+    def cost(self, cycle) -> float:
+        c = list(cycle)
+        nxt = c[1:] + c[:1]
+        J = self.T[:, c, nxt].sum(axis=1)
+        return float(self.a @ J - self.b @ np.abs(J))
+
+    def search(self, region: Region | None = None, pool=(), cap: int = 1,
+               floor: float = -math.inf, margin: float = TIE, stop_first: bool = False,
+               exclude=()) -> Search:
+        k = self.k
+        region = region or Region(k)
+        excl = list(exclude)
+        if len(excl) > EXCLUDE_MAX:
+            raise ValueError(f"at most {EXCLUDE_MAX} circuits can be excluded")
+        ex = np.array([s for c in excl for s in c] or [0], dtype=np.int32)
+        ex_len = np.array([len(c) for c in excl] or [0], dtype=np.int32)
+        cap = max(cap, len(pool), 1)
+        buf = np.zeros(cap * k, dtype=np.int32)
+        blen = np.zeros(cap, dtype=np.int32)
+        bcost = np.zeros(cap)
+        for q, c in enumerate(pool):
+            buf[q * k: q * k + len(c)] = c
+            blen[q] = len(c)
+        n = np.array([len(pool)], dtype=np.int32)
+        bound = np.zeros(1)
+        stats = np.zeros(len(STATS), dtype=np.int64)
+        left = self.deadline - time.perf_counter()
+        rc = self.lib.bnb_search(
+            k, 3, self.T, self.a, self.b, np.ascontiguousarray(region.cells), region.forced,
+            region.max_len, ex, ex_len, len(excl), buf, blen, bcost, cap, n,
+            floor, margin, TIE_TOL, STOP_FIRST if stop_first else 0,
+            max(left, 0.0), 0, bound, stats)
+        if rc < 0:
+            raise ValueError(f"branch and bound: {ERRORS.get(rc, rc)}")
+        self.searches += 1
+        st = dict(zip(STATS, stats.tolist(), strict=True))
+        for key, v in st.items():
+            self.totals[key] = max(self.totals[key], v) if key == "max_depth" \
+                else self.totals[key] + v
+        out = [(tuple(int(s) for s in buf[q * k: q * k + blen[q]]), float(bcost[q]))
+               for q in range(int(n[0]))]
+        return Search(out, rc == DONE, float(bound[0]), st)
+
+
+@dataclass
+class BnbOutcome:
+    cycles: list[tuple[int, ...]]
+    optimal: bool
+    gap: float | None
+    stats: dict
+
+
+def solve_top(problem: Problem, n: int, time_limit: float | None,
+              progress=None) -> BnbOutcome:
+    """The n best distinct circuits, best first, with the enumeration's tie-break."""
+    from host.gaits.heuristic import best_circuit
+    from host.gaits.model import rel_gap
+
+    progress = progress or (lambda _line: None)
+    t0 = time.perf_counter()
+    deadline = t0 + (time_limit if time_limit is not None else 1e9)
+    sv = Solver(problem, deadline)
+    k = sv.k
+    progress(f"K = {k}: the best cost (branch and bound)")
+    hc, _, hpool = best_circuit(sv.T, sv.a, sv.b, deadline=deadline)
+    start = sorted({canonical(c) for c in [hc, *hpool]},
+                   key=lambda c: (-sv.cost(c), len(c), c))[:n]
+    first = sv.search(pool=start, cap=n, margin=STRICT if sv.integral else TIE)
+    pool = first.pool
+    stats = {"searches": 0, "probes": 0, "seconds": 0.0, "cost_seconds": None,
+             "tie_break_proven": True, "tie_break_limit": False, "proven_cycles": []}
+    if not first.complete:  # time limit: what beats the open bound is proven
+        proven = [c for c, v in pool if v >= first.bound - 1e-9 * max(1.0, abs(v))]
+        at = len(proven)
+        gap = rel_gap(first.bound, pool[at][1]) if at < len(pool) else 0.0
+        stats.update(proven_cycles=proven)
+        return _done(sv, [c for c, _ in pool], False, gap, stats, t0)
+    stats["cost_seconds"] = time.perf_counter() - t0
+    stats["proven_cycles"] = [c for c, _ in pool]
+    if not sv.integral or len(pool) < n:  # ties within reach of the search, or all found
+        return _done(sv, [c for c, _ in pool], True, 0.0, stats, t0)
+    last = pool[-1][1]
+    above = [c for c, v in pool if v > last + 0.5]
+    known = sorted((c for c, v in pool if v <= last + 0.5), key=lambda c: (len(c), c))
+    progress(f"cost {last:g} proven: the tie-break")
+    chosen: list[tuple[int, ...]] = []
+    try:
+        for _ in range(n - len(above)):
+            free = [c for c in known if c not in chosen]
+            g = free[0] if free else None
+            if g is None:
+                hit = sv.search(floor=last, stop_first=True, exclude=above + chosen)
+                _check(hit)
+                if not hit.pool:
+                    break
+                g = hit.pool[0][0]
+            chosen.append(least_key(sv, g, last, above + chosen))
+    except _Limit:
+        stats.update(tie_break_proven=False, tie_break_limit=True)
+        chosen += [c for c in known if c not in chosen][: n - len(above) - len(chosen)]
+    stats["probes"] = sv.searches - 1
+    return _done(sv, above + chosen, True, 0.0, stats, t0)
+
+
+class _Limit(Exception):
+    pass
+
+
+def _check(s: Search) -> None:
+    if not s.complete:
+        raise _Limit
+
+
+def least_key(sv: Solver, g: tuple[int, ...], cost: float, exclude: list) -> tuple[int, ...]:
+    """The circuit of the given (proven best) cost that comes first in the canonical
+    order, from one of them, g; the circuits in ``exclude`` do not count."""
+    k = sv.k
+
+    def probe(region: Region) -> tuple[int, ...] | None:
+        s = sv.search(region, floor=cost, stop_first=True, exclude=exclude)
+        _check(s)
+        return s.pool[0][0] if s.pool else None
+
+    shorter = len(g) < k
+    if not shorter:  # through every state: which is the smallest state a shorter one skips?
+        for s in range(k):
+            hit = probe(Region(k).require(range(s)).ban([s]))
+            if hit is not None:
+                g, shorter = hit, True
+                break
+    while shorter and len(g) > 2:  # at most len(g) - 1 transitions
+        hit = probe(Region(k, max_len=len(g) - 1))
+        if hit is None:
+            break
+        g = hit
+    for s in range(g[0]):  # a smaller first state
+        hit = probe(Region(k, max_len=len(g)).ban(range(s)).require([s]))
+        if hit is not None:
+            g = hit
+            break
+    p = 1
+    while p < len(g):  # position p: the states before it fixed, a smaller state there
+        for j in range(g[0] + 1, g[p]):
+            if j in g[:p]:
+                continue
+            region = Region(k, max_len=len(g)).ban(range(g[0])).force_path(g[:p] + (j,))
+            if len(g) == k:
+                region.require(range(k))
+            hit = probe(region)
+            if hit is not None:
+                g = hit
+                break
+        p += 1
+    return g
+
+
+def _done(sv: Solver, cycles, optimal: bool, gap: float | None, stats: dict,
+          t0: float) -> BnbOutcome:
+    stats.update(sv.totals)
+    stats["searches"] = sv.searches
+    stats["seconds"] = time.perf_counter() - t0
+    return BnbOutcome(list(cycles), optimal, gap, stats)

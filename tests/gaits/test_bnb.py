@@ -1,0 +1,156 @@
+"""The branch and bound (host.gaits.bnb, host/gaits/csrc/bnb.c) against the enumeration
+and the MILP: the same gaits in the same order, ties included; its regions, time limit
+and bad arguments."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from host.errors import UsageError
+from host.gaits import TASKS, bnb, optimize
+from host.gaits.objective import Objective, build_problem
+from host.gaits.tasks import get_task
+from host.synthetic import random_rewards
+from tests.gaits.test_properties import rewards
+
+
+@pytest.fixture(autouse=True, scope="module")
+def _built() -> None:
+    if bnb.library() is None:
+        pytest.fail(f"{bnb.LIB_PATH} is not built or not loadable: run `make host-native` "
+                    "(make test does)")
+
+
+def _ranked(res) -> list[tuple[tuple[int, ...], float]]:
+    return [(g.indices, round(g.cost, 9)) for g in res.ranked]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(rewards(shapes=[(1, 2), (2, 2), (3, 2)], lo=-3, hi=3), st.sampled_from(sorted(TASKS)),
+       st.integers(1, 6))
+def test_agrees_with_the_enumeration_ties_and_all(r, task: str, top: int) -> None:
+    """Small integers make many ties: the order among them is the enumeration's."""
+    e = optimize(r, task=task, top=top, method="enumerate")
+    b = optimize(r, task=task, top=top, method="bnb")
+    assert b.method == "bnb" and b.optimal and b.proven_places == len(b.ranked)
+    assert _ranked(b) == _ranked(e)
+    assert b.best.states == e.best.states
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10_000), st.integers(1, 4), st.sampled_from(["integer", "real"]))
+def test_agrees_with_the_enumeration_at_k8_and_k9(seed: int, top: int, kind: str) -> None:
+    m, p = (3, 2) if seed % 2 else (2, 3)
+    r = random_rewards(m, p, seed=seed, integer=kind == "integer")
+    for task in ("translate+x", "rotate+", "translate-y"):
+        e = optimize(r, task=task, top=top, method="enumerate")
+        b = optimize(r, task=task, top=top, method="bnb")
+        assert [g.indices for g in b.ranked] == [g.indices for g in e.ranked], task
+        assert np.allclose([g.cost for g in b.ranked], [g.cost for g in e.ranked])
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_agrees_with_the_milp_at_k16(seed: int) -> None:
+    r = random_rewards(4, 2, seed=seed)
+    m = optimize(r, "translate+x", top=3, method="milp")
+    b = optimize(r, "translate+x", top=3, method="bnb")
+    assert b.optimal and m.optimal
+    assert _ranked(b) == _ranked(m)
+
+
+def test_custom_weights_and_real_costs_at_k16() -> None:
+    r = random_rewards(4, 2, seed=5, integer=False)
+    w = "x=1,y=-0.5,theta=-2"
+    m = optimize(r, weights=w, top=2, method="milp")
+    b = optimize(r, weights=w, top=2, method="bnb")
+    assert _ranked(b) == _ranked(m)
+
+
+def test_auto_takes_it_above_k8_for_the_plain_cost_only() -> None:
+    r = random_rewards(4, 2, seed=0, with_std=True, with_durations=True)
+    assert optimize(r, top=1).method == "bnb"
+    assert optimize(r, top=1, risk=1.0).method == "milp"
+    assert optimize(r, top=1, per_second=True).method == "milp"
+    assert optimize(random_rewards(3, 2, seed=0), top=1).method == "enumerate"
+
+
+def test_refuses_what_it_does_not_solve() -> None:
+    r = random_rewards(4, 2, seed=0, with_std=True)
+    with pytest.raises(UsageError, match="--method bnb cannot solve this.*--risk") as e:
+        optimize(r, top=1, method="bnb", risk=1.0)
+    assert "--method milp" in e.value.hint
+
+
+def test_without_its_library_auto_falls_back_to_the_milp(monkeypatch) -> None:
+    monkeypatch.setattr(bnb, "library", lambda: None)
+    r = random_rewards(4, 2, seed=0)
+    assert optimize(r, top=1).method == "milp"
+    with pytest.raises(UsageError, match="libmanduca_bnb.so is not loaded"):
+        optimize(r, top=1, method="bnb")
+
+
+def test_time_limit_reports_the_gap_and_the_proven_places() -> None:
+    r = random_rewards(6, 2, seed=3)  # K = 64: its first search takes seconds
+    res = optimize(r, "translate+x", top=2, method="bnb", time_limit=0.3)
+    assert res.method == "bnb" and not res.optimal
+    assert res.gap is not None and res.gap > 0
+    assert res.proven_places < len(res.ranked)
+    assert res.ranked  # the heuristic's circuit at least
+
+
+def _solver(k_m: int = 3, seed: int = 0) -> bnb.Solver:
+    r = random_rewards(k_m, 2, seed=seed)
+    p = build_problem(r, Objective(get_task("translate+x")))
+    return bnb.Solver(p, deadline=1e18)
+
+
+def _all_circuits(k: int):
+    from host.gaits.circuits import circuits
+
+    return [c for c in circuits(k).cycles if len(c) > 1]
+
+
+def test_a_region_is_respected() -> None:
+    """The best of a region equals the best, by brute force, of the circuits in it."""
+    sv = _solver()
+    k = sv.k
+    region = bnb.Region(k, max_len=5).ban([2]).require([0, 6]).force_path((4, 1))
+    region.cells[0, 3] = 1  # arc 0 -> 3 forbidden
+
+    def inside(c):
+        arcs = set(zip(c, c[1:] + c[:1], strict=True))
+        return (len(c) <= 5 and 2 not in c and {0, 6} <= set(c) and (4, 1) in arcs
+                and (0, 3) not in arcs)
+
+    want = sorted((c for c in _all_circuits(k) if inside(c)),
+                  key=lambda c: (-sv.cost(c), len(c), c))[:3]
+    got = sv.search(region, cap=3)
+    assert got.complete
+    assert [c for c, _ in got.pool] == want
+    assert [v for _, v in got.pool] == [sv.cost(c) for c in want]
+
+
+def test_excluded_circuits_and_the_floor() -> None:
+    sv = _solver()
+    ranked = sorted(_all_circuits(sv.k), key=lambda c: (-sv.cost(c), len(c), c))
+    got = sv.search(cap=2, exclude=ranked[:3])
+    assert [c for c, _ in got.pool] == ranked[3:5]
+    floor = sv.cost(ranked[0]) + 1
+    assert sv.search(floor=floor).pool == []  # nothing costs that much
+
+
+def test_bad_arguments_are_refused() -> None:
+    sv = _solver()
+    with pytest.raises(ValueError, match="outside the region"):
+        sv.search(bnb.Region(sv.k).ban([0]), pool=[(0, 1)])
+    with pytest.raises(ValueError, match="out of range"):
+        sv.search(pool=[(0, 0)])  # a repeated state is not a circuit
+    bad = bnb.Region(sv.k)
+    bad.cells[1, 1] = 7
+    with pytest.raises(ValueError, match="out of range"):
+        sv.search(bad)
+    with pytest.raises(ValueError, match="at most 512"):
+        sv.search(exclude=[(0, 1)] * 513)
