@@ -23,14 +23,16 @@ cost: desired motion minus the sum of |residual motions| (paper Eqs. S_x, S_±θ
 translate+x = J_x - (|J_y| + |J_θ|). --weights: AXIS=W terms; W > 0 desired motion,
 W < 0 penalised |residual|, --weights=-x=1,... desired motion along -x.
 
-On a terminal, a status line on stderr shows what the MILP is doing (the best cost, the
-tie-break, the next of --top N) and the time so far; stdout holds only the answer.
+methods: above K = 8, auto runs the branch and bound (bnb, in C) for the plain task
+cost, and the MILP (HiGHS) for --risk, --max-std and --per-second. Random K = 32
+rewards: the best gait in 0.4-2 s and five in 2-6 s with bnb; 3-12 s and 50-120 s with
+the MILP, where each runner-up proves again that no other circuit beats it.
+--time-limit stops either; the answer then says which places are proven, and the gap.
+
+On a terminal, a status line on stderr shows what the search is doing (the best cost,
+the tie-break, the next of --top N) and the time so far; stdout holds only the answer.
 Above K = 16 the MILP uses a second core (forked solver processes, Linux);
-MANDUCA_SOLVE_WORKERS=1 keeps it to one, with the same answers. Each of --top N's
-runners-up costs more than the gait before it (every solve proves again that no other
-circuit beats it): random K = 32 rewards take 3-12 s for the best, 50-120 s for five.
---top 1 when only the best matters, or --time-limit (then the answer says which places
-are proven).
+MANDUCA_SOLVE_WORKERS=1 keeps it to one, with the same answers.
 """
 
 

@@ -266,7 +266,11 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
                 if not hit.pool:
                     break
                 g = hit.pool[0][0]
-            chosen.append(least_key(sv, g, last, above + chosen))
+            place = len(above) + len(chosen) + 1
+            chosen.append(least_key(sv, g, last, above + chosen,
+                                    lambda line, place=place: progress(
+                                        f"cost {last:g} proven: the tie-break of place "
+                                        f"{place}, {line}")))
     except _Limit:
         stats.update(tie_break_proven=False, tie_break_limit=True)
         chosen += [c for c in known if c not in chosen][: n - len(above) - len(chosen)]
@@ -283,16 +287,20 @@ def _check(s: Search) -> None:
         raise _Limit
 
 
-def least_key(sv: Solver, g: tuple[int, ...], cost: float, exclude: list) -> tuple[int, ...]:
+def least_key(sv: Solver, g: tuple[int, ...], cost: float, exclude: list,
+              progress=None) -> tuple[int, ...]:
     """The circuit of the given (proven best) cost that comes first in the canonical
-    order, from one of them, g; the circuits in ``exclude`` do not count."""
+    order, from one of them, g; the circuits in ``exclude`` do not count. ``progress``
+    gets a line per step."""
     k = sv.k
+    progress = progress or (lambda _line: None)
 
     def probe(region: Region) -> tuple[int, ...] | None:
         s = sv.search(region, floor=cost, stop_first=True, exclude=exclude)
         _check(s)
         return s.pool[0][0] if s.pool else None
 
+    progress("a shorter gait?")
     shorter = len(g) < k
     if not shorter:  # through every state: which is the smallest state a shorter one skips?
         for s in range(k):
@@ -312,6 +320,7 @@ def least_key(sv: Solver, g: tuple[int, ...], cost: float, exclude: list) -> tup
             break
     p = 1
     while p < len(g):  # position p: the states before it fixed, a smaller state there
+        progress(f"position {p + 1} of {len(g)}")
         for j in range(g[0] + 1, g[p]):
             if j in g[:p]:
                 continue

@@ -154,3 +154,11 @@ def test_bad_arguments_are_refused() -> None:
         sv.search(bad)
     with pytest.raises(ValueError, match="at most 512"):
         sv.search(exclude=[(0, 1)] * 513)
+
+
+def test_progress_says_what_the_search_is_doing() -> None:
+    lines: list[str] = []
+    optimize(random_rewards(4, 2, seed=1), "translate+x", top=2, method="bnb",
+             progress=lines.append)
+    assert lines[0] == "K = 16: the best cost (branch and bound)"
+    assert any("the tie-break of place 2, position 2 of" in ln for ln in lines)
