@@ -44,13 +44,13 @@ from __future__ import annotations
 import ctypes
 import functools
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from host.gaits import clib
 from host.gaits.circuits import canonical
 from host.gaits.objective import Problem
 from host.gaits.result import TIE_TOL
@@ -67,23 +67,14 @@ STOP_FIRST = 1
 STRICT = 1.0 - 1e-6  # integral costs: prune below the last cost + 1
 TIE = -1e-6  # ... or below the last cost itself
 
-_i32p = np.ctypeslib.ndpointer(np.int32, flags="C_CONTIGUOUS")
-_f64p = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
-_u8p = np.ctypeslib.ndpointer(np.uint8, flags="C_CONTIGUOUS")
-_i64p = np.ctypeslib.ndpointer(np.int64, flags="C_CONTIGUOUS")
+_i32p, _f64p, _u8p, _i64p = clib.I32P, clib.F64P, clib.U8P, clib.I64P
 
 
 @functools.lru_cache(maxsize=1)
 def library() -> ctypes.CDLL | None:
     """The loaded library, or None (not built, another version, or MANDUCA_NO_NATIVE)."""
-    if os.environ.get("MANDUCA_NO_NATIVE"):
-        return None
-    try:
-        lib = ctypes.CDLL(str(LIB_PATH))
-    except OSError:
-        return None
-    lib.bnb_version.restype = ctypes.c_int
-    if lib.bnb_version() != VERSION:
+    lib = clib.load(LIB_PATH, "bnb_version", VERSION)
+    if lib is None:
         return None
     lib.bnb_search.restype = ctypes.c_int
     lib.bnb_search.argtypes = [

@@ -16,10 +16,11 @@ from __future__ import annotations
 
 import ctypes
 import functools
-import os
 from pathlib import Path
 
 import numpy as np
+
+from host.gaits import clib
 
 LIB_PATH = Path(__file__).resolve().parents[2] / "build" / "host" / "libmanduca_ils.so"
 MAX_K = 128  # ILS_MAX_K
@@ -30,22 +31,14 @@ STATS = ("moves", "searches", "kicks", "pool_full")
 ERRORS = {-1: "k outside [2, 128]", -2: "a start is not a circuit",
           -3: "a count or the number of axes out of range"}
 
-_i32p = np.ctypeslib.ndpointer(np.int32, flags="C_CONTIGUOUS")
-_f64p = np.ctypeslib.ndpointer(np.float64, flags="C_CONTIGUOUS")
-_i64p = np.ctypeslib.ndpointer(np.int64, flags="C_CONTIGUOUS")
+_i32p, _f64p, _i64p = clib.I32P, clib.F64P, clib.I64P
 
 
 @functools.lru_cache(maxsize=1)
 def library() -> ctypes.CDLL | None:
     """The loaded library, or None (not built, another version, or switched off)."""
-    if os.environ.get("MANDUCA_NO_NATIVE"):
-        return None
-    try:
-        lib = ctypes.CDLL(str(LIB_PATH))
-    except OSError:
-        return None
-    lib.ils_version.restype = ctypes.c_int
-    if lib.ils_version() != VERSION:
+    lib = clib.load(LIB_PATH, "ils_version", VERSION)
+    if lib is None:
         return None
     lib.ils_local_search.restype = ctypes.c_int
     lib.ils_local_search.argtypes = [ctypes.c_int, ctypes.c_int, _f64p, _f64p, _f64p, _i32p,
