@@ -1,6 +1,11 @@
 """Exact gait optimisation at any K: a MILP over the arcs, solved with HiGHS
 (``scipy.optimize.milp``), single cycle by lazy connectivity cuts.
 
+It solves ``--method milp`` and every objective beyond the plain task cost (--risk,
+--max-std, --per-second). For the plain cost, ``auto`` runs the branch and bound of
+``host.gaits.bnb`` instead: on the bench's instances it is faster at every K (make bench
+prints both, on the same instances, and checks that they return the same gait).
+
 This module puts the solves together (``solve_top``: --top N, the lexicographic solve,
 the two phases, the tie search) and keeps what was measured. The parts: the model and
 its cuts in ``host.gaits.model``, phase one's narrowing in ``host.gaits.narrowing``,
