@@ -36,7 +36,9 @@ tie-break probes took 0.01-0.4 s at K = 32 and 0.3-18 s at K = 64; one search th
 orders ties itself (pruning at C, not C + 1) took 109 s and more than 480 s on K = 64
 seeds 0 and 1, against 4.4 and 25 s for the two steps. A search that prunes by the
 tie-break key as well (the forced arcs along the incumbent's sequence, then a larger
-state) took 14-54 s where the probes took 1.5-18 s.
+state) took 14-54 s where the probes took 1.5-18 s. One question per position (the next
+state any smaller one, not one question per state) took K = 64 seed 1 32 s in all
+against 18.5 s, seed 3 13 s against 14 s.
 """
 
 from __future__ import annotations
