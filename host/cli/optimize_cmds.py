@@ -98,7 +98,7 @@ def run(args: argparse.Namespace) -> int:
 
 
 class SolveStatus:
-    """A status line on stderr (spinner, what the MILP is doing, time so far) while a
+    """A status line on stderr (spinner, what the exact search is doing, time so far) while a
     solve runs, when stderr is a terminal; it starts with the first line the solver
     sends (enumeration sends none) and is cleared at the end, so stdout stays clean."""
 
@@ -127,7 +127,7 @@ class SolveStatus:
                                     TimeElapsedColumn(), console=self.console, transient=True)
                 self.task = self.bar.add_task("", total=None)
                 self.bar.start()
-            self.bar.update(self.task, description=f"{task} (MILP): {text}")
+            self.bar.update(self.task, description=f"{task}: {text}")
         return update
 
 

@@ -24,12 +24,12 @@ from host.rewards import Rewards, save
 from host.synthetic import PAPER_TABLE_I, limb_rewards, paper_rewards, random_rewards
 
 KINDS = ("random", "limbs", "paper")
-MAX_K = 256  # states; a K = 256 file is 3 x 65,536 entries, beyond what the MILP solves
+MAX_K = 256  # states; a K = 256 file is 3 x 65,536 entries, beyond what the solvers solve
 
 EPILOG = """\
 examples:
   manduca synth random --mechanisms 5 --seed 0 --out k32.json    # the bench's K = 32, seed 0
-  manduca optimize k32.json --method milp --time-limit 60
+  manduca optimize k32.json --top 5                              # exact (branch and bound)
   manduca synth random --mechanisms 6 --seed 3 --std --durations --out k64.json
   manduca synth limbs --mechanisms 3 --seed 1 --out three-limbs.json
   manduca synth limbs --mechanisms 2 --behaviours 3 --out two-limbs-p3.json

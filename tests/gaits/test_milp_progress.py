@@ -65,11 +65,14 @@ def test_cli_quiet_when_stderr_is_not_a_terminal(k16: Path, capsys) -> None:
     assert err == "" and json.loads(out)["optimal"] is True
 
 
-def test_cli_status_line_on_a_terminal(k16: Path, capsys,
-                                       monkeypatch: pytest.MonkeyPatch) -> None:
+@pytest.mark.parametrize("method, first", [
+    ("auto", "translate+x: K = 16: the best cost (branch and bound)"),
+    ("milp", "translate+x: K = 16: the best cost")])
+def test_cli_status_line_on_a_terminal(k16: Path, capsys, monkeypatch: pytest.MonkeyPatch,
+                                       method: str, first: str) -> None:
     monkeypatch.setenv("FORCE_COLOR", "1")  # rich: stderr counts as a terminal
     monkeypatch.delenv("NO_COLOR", raising=False)
-    assert main(["optimize", str(k16), "--top", "2", "--json"]) == 0
+    assert main(["optimize", str(k16), "--top", "2", "--json", "--method", method]) == 0
     out, err = capsys.readouterr()
-    assert "translate+x (MILP): K = 16: the best cost" in err
+    assert first in err
     assert json.loads(out)["optimal"] is True  # stdout stays JSON
