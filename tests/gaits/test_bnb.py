@@ -162,3 +162,23 @@ def test_progress_says_what_the_search_is_doing() -> None:
              progress=lines.append)
     assert lines[0] == "K = 16: the best cost (branch and bound)"
     assert any("the tie-break of place 2, position 2 of" in ln for ln in lines)
+
+
+def test_time_limit_in_the_tie_break_keeps_the_proven_cost(monkeypatch) -> None:
+    """The probes after the cost run out of time: the cost stays proven (optimal), the
+    order among its ties is reported as not proven, in the stats and the reasoning."""
+    r = random_rewards(5, 2, seed=0)
+    full = optimize(r, "translate+x", top=1, method="bnb")
+    real = bnb.Solver.search
+
+    def limited(self, *args, **kw):
+        out = real(self, *args, **kw)
+        if kw.get("stop_first"):
+            out.complete = False
+        return out
+
+    monkeypatch.setattr(bnb.Solver, "search", limited)
+    res = optimize(r, "translate+x", top=1, method="bnb")
+    assert res.optimal and res.best.cost == full.best.cost
+    assert res.stats["tie_break_limit"] and res.to_json()["tie_break_proven"] is False
+    assert any("time limit ran out in the tie-break" in line for line in res.reasoning)
