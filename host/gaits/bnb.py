@@ -250,20 +250,17 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
     progress(f"cost {last:g} proven: the tie-break")
     chosen: list[tuple[int, ...]] = []
     try:
-        for _ in range(n - len(above)):
-            free = [c for c in known if c not in chosen]
-            g = free[0] if free else None
-            if g is None:
-                hit = sv.search(floor=last, stop_first=True, exclude=above + chosen)
-                _check(hit)
-                if not hit.pool:
-                    break
-                g = hit.pool[0][0]
+        for _ in range(n - len(above)):  # each place: the next circuit of cost `last`
             place = len(above) + len(chosen) + 1
-            chosen.append(least_key(sv, g, last, above + chosen,
-                                    lambda line, place=place: progress(
-                                        f"cost {last:g} proven: the tie-break of place "
-                                        f"{place}, {line}")))
+
+            def line(text: str, place: int = place) -> None:
+                progress(f"cost {last:g} proven: the tie-break of place {place}, {text}")
+
+            g = least_key(sv, known[0], last, above, line) if not chosen else \
+                next_key(sv, chosen[-1], last, above + chosen, line)
+            if g is None:
+                break
+            chosen.append(g)
     except _Limit:
         stats.update(tie_break_proven=False, tie_break_limit=True)
         chosen += [c for c in known if c not in chosen][: n - len(above) - len(chosen)]
@@ -280,52 +277,93 @@ def _check(s: Search) -> None:
         raise _Limit
 
 
+class _Probes:
+    """Yes/no questions about the circuits of one cost (the excluded ones do not count):
+    each is a search that stops at its first circuit."""
+
+    def __init__(self, sv: Solver, cost: float, exclude: list, progress=None):
+        self.sv, self.k, self.cost, self.exclude = sv, sv.k, cost, exclude
+        self.progress = progress or (lambda _line: None)
+
+    def ask(self, region: Region) -> tuple[int, ...] | None:
+        s = self.sv.search(region, floor=self.cost, stop_first=True, exclude=self.exclude)
+        _check(s)
+        return s.pool[0][0] if s.pool else None
+
+    def prefixed(self, length: int, prefix: tuple[int, ...]) -> tuple[int, ...] | None:
+        """A circuit of ``length`` transitions (none shorter is left) starting with
+        ``prefix`` (its root first)?"""
+        k = self.k
+        region = Region(k, max_len=length).ban(range(prefix[0])).force_path(prefix)
+        if length == k:
+            region.require(range(k))
+        return self.ask(region)
+
+    def complete(self, g: tuple[int, ...], p: int) -> tuple[int, ...]:
+        """The first in the canonical order of the circuits of g's length that share
+        g's first p states, from g: position by position, a smaller state there?"""
+        while p < len(g):
+            self.progress(f"position {p + 1} of {len(g)}")
+            for j in range(g[0] + 1, g[p]):
+                if j not in g[:p]:
+                    hit = self.prefixed(len(g), g[:p] + (j,))
+                    if hit is not None:
+                        g = hit
+                        break
+            p += 1
+        return g
+
+
 def least_key(sv: Solver, g: tuple[int, ...], cost: float, exclude: list,
               progress=None) -> tuple[int, ...]:
     """The circuit of the given (proven best) cost that comes first in the canonical
     order, from one of them, g; the circuits in ``exclude`` do not count. ``progress``
     gets a line per step."""
+    q = _Probes(sv, cost, exclude, progress)
     k = sv.k
-    progress = progress or (lambda _line: None)
-
-    def probe(region: Region) -> tuple[int, ...] | None:
-        s = sv.search(region, floor=cost, stop_first=True, exclude=exclude)
-        _check(s)
-        return s.pool[0][0] if s.pool else None
-
-    progress("a shorter gait?")
+    q.progress("a shorter gait?")
     shorter = len(g) < k
     if not shorter:  # through every state: which is the smallest state a shorter one skips?
         for s in range(k):
-            hit = probe(Region(k).require(range(s)).ban([s]))
+            hit = q.ask(Region(k).require(range(s)).ban([s]))
             if hit is not None:
                 g, shorter = hit, True
                 break
     while shorter and len(g) > 2:  # at most len(g) - 1 transitions
-        hit = probe(Region(k, max_len=len(g) - 1))
+        hit = q.ask(Region(k, max_len=len(g) - 1))
         if hit is None:
             break
         g = hit
     for s in range(g[0]):  # a smaller first state
-        hit = probe(Region(k, max_len=len(g)).ban(range(s)).require([s]))
+        hit = q.ask(Region(k, max_len=len(g)).ban(range(s)).require([s]))
         if hit is not None:
             g = hit
             break
-    p = 1
-    while p < len(g):  # position p: the states before it fixed, a smaller state there
-        progress(f"position {p + 1} of {len(g)}")
-        for j in range(g[0] + 1, g[p]):
-            if j in g[:p]:
-                continue
-            region = Region(k, max_len=len(g)).ban(range(g[0])).force_path(g[:p] + (j,))
-            if len(g) == k:
-                region.require(range(k))
-            hit = probe(region)
-            if hit is not None:
-                g = hit
-                break
-        p += 1
-    return g
+    return q.complete(g, 1)
+
+
+def next_key(sv: Solver, prev: tuple[int, ...], cost: float, exclude: list,
+             progress=None) -> tuple[int, ...] | None:
+    """The circuit of the given cost that comes next in the canonical order after
+    ``prev``, when every circuit of that cost before prev is in ``exclude`` (and prev
+    too). The same length and root first: the deepest position where a larger state
+    can follow prev's first states, then the first circuit from there on; then a larger
+    root; then a longer circuit (``least_key`` of any one left). None: no circuit left."""
+    q = _Probes(sv, cost, exclude, progress)
+    k, n = sv.k, len(prev)
+    for p in range(n - 1, 0, -1):
+        q.progress(f"after place {len(exclude)}: position {p + 1} of {n}")
+        for j in range(prev[p] + 1, k):
+            if j not in prev[:p]:
+                hit = q.prefixed(n, prev[:p] + (j,))
+                if hit is not None:
+                    return q.complete(hit, p + 1)
+    for s in range(prev[0] + 1, k):
+        hit = q.ask(Region(k, max_len=n).ban(range(s)).require([s]))
+        if hit is not None:
+            return q.complete(hit, 1)
+    hit = q.ask(Region(k))
+    return None if hit is None else least_key(sv, hit, cost, exclude, progress)
 
 
 def _done(sv: Solver, cycles, optimal: bool, gap: float | None, stats: dict,
