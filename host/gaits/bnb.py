@@ -28,6 +28,11 @@ by ``make host-native``); this module asks it the questions that make up an answ
      next one a smaller state j (one question per j)? A "yes" gives a new incumbent
      that follows the old one up to there, and the questions go on after it.
 
+   --top N's further places of that cost follow the one before (``next_key``): the
+   deepest position where a larger state can follow its first states, then the first
+   circuit from there on (K = 64 seed 0, five gaits of one cost: 59 s, against 73 s
+   with each place ordered from scratch, the ones before excluded).
+
    With real-valued data the first search prunes below the last cost (ties within
    TIE_TOL are then all in its reach), so it is the whole answer.
 
