@@ -245,8 +245,12 @@ class CsvPose(PoseSource):
             self.offset += float(dev.device_time()) - self.track.t[0]
 
     def pose_at(self, device_t: float) -> Pose:
-        """The tracker's pose at a device time (re-reading a file that grows)."""
+        """The tracker's pose at a device time (re-reading a file that grows). A tracker
+        that rewrites its export can be read mid-write (empty, or a torn last line): the
+        last good track stays and the file is read again until ``wait_s``; if it still
+        does not parse then, that error is the answer."""
         deadline = time.monotonic() + self.wait_s
+        torn: UsageError | None = None
         while True:
             p = interpolate(self.track, device_t - self.offset)
             if p is not None:
@@ -254,7 +258,13 @@ class CsvPose(PoseSource):
             if device_t - self.offset < self.track.t[0] or time.monotonic() > deadline:
                 break
             time.sleep(0.05)
-            self.track = self._load()
+            try:
+                self.track = self._load()
+                torn = None
+            except UsageError as e:
+                torn = e
+        if torn is not None:
+            raise torn
         lo, hi = self.track.t[0] + self.offset, self.track.t[-1] + self.offset
         raise UsageError(f"--pose csv: no tracker data at device time {device_t:.3f} s "
                          f"(the file covers {lo:.3f}..{hi:.3f} s in device time)",

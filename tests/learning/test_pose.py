@@ -101,6 +101,32 @@ def test_csv_source_rereads_a_growing_file(tmp_path):
     assert src.pose().x_mm == pytest.approx(2)
 
 
+def test_csv_source_waits_out_a_file_read_mid_write(tmp_path, monkeypatch):
+    """A re-read that finds the file empty (the tracker truncated it to write it again)
+    keeps the last good track and reads again; the race the test above can hit."""
+    f = tmp_path / "live.csv"
+    f.write_text("t,x,y,theta\n0,0,0,0\n")
+    src = make_pose_source(f"csv:{f},wait=2")
+    dev = FakeDevice()
+    src.start(dev)
+    dev.t = 1.0
+    reads = iter(["", "t,x,y,theta\n0,0,0,0\n2,4,0,0\n"])
+    monkeypatch.setattr(type(src.path), "read_text", lambda self, **kw: next(reads))
+    assert src.pose().x_mm == pytest.approx(2)
+
+
+def test_csv_source_reports_a_file_that_stays_unreadable(tmp_path, monkeypatch):
+    f = tmp_path / "live.csv"
+    f.write_text("t,x,y,theta\n0,0,0,0\n")
+    src = make_pose_source(f"csv:{f},wait=0.2")
+    dev = FakeDevice()
+    src.start(dev)
+    dev.t = 1.0
+    monkeypatch.setattr(type(src.path), "read_text", lambda self, **kw: "")
+    with pytest.raises(UsageError, match="the file is empty"):
+        src.pose()
+
+
 @pytest.mark.parametrize("spec,match", [
     ("csv", "needs a file"), ("csv:/no/such.csv", "no such file"),
     ("csv:x.csv,speed=3", "cannot read the option"), ("lidar", "no such pose source"),
