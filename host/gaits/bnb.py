@@ -1,7 +1,8 @@
 """Exact gait optimisation by branch and bound on Lagrangian assignment bounds, in C.
 
-``manduca optimize --method bnb`` (and ``auto`` above K = 8 for the plain task cost:
-no --risk, --max-std or --per-second, which stay with the MILP of ``host.gaits.milp``).
+``manduca optimize --method bnb`` (and ``auto`` above K = 8 for the task cost and
+--per-second; --risk and --max-std, which need the std, stay with the MILP of
+``host.gaits.milp``).
 The search itself is ``host/gaits/csrc/bnb.c`` (built as ``build/host/libmanduca_bnb.so``
 by ``make host-native``); this module asks it the questions that make up an answer:
 
@@ -35,6 +36,11 @@ by ``make host-native``); this module asks it the questions that make up an answ
 
    With real-valued data the first search prunes below the last cost (ties within
    TIE_TOL are then all in its reach), so it is the whole answer.
+3. **--per-second** (``solve_top_rate``): Dinkelbach's method per place. The cycle
+   time is a fourth axis weighted -rate; each search maximises cost - rate·D, the rate
+   becomes the best circuit's, until nothing beats 0 (random [-10, 10] with durations:
+   1-2 searches; K = 16 0.5 s, K = 32 1.2 s, against 1.5-2.5 s and 22 s for the MILP's
+   Dinkelbach, the same gaits).
 
 Measured (random [-10, 10], translate+x; the bench prints it next to the MILP): the
 tie-break probes took 0.01-0.4 s at K = 32 and 0.3-18 s at K = 64; one search that
@@ -97,8 +103,8 @@ def library() -> ctypes.CDLL | None:
 def why_not(problem: Problem) -> str | None:
     """None when the branch and bound solves this problem, else why not."""
     o = problem.objective
-    if o.risk or o.max_std is not None or o.per_second:
-        return "--risk, --max-std and --per-second are solved by the MILP (--method milp)"
+    if o.risk or o.max_std is not None:
+        return "--risk and --max-std are solved by the MILP (--method milp)"
     if not 2 <= problem.k <= MAX_K:
         return f"it handles K = 2 to {MAX_K} states"
     if library() is None:
@@ -161,12 +167,16 @@ class Solver:
         self.T = np.ascontiguousarray(problem.T, dtype=np.float64)
         self.a = np.ascontiguousarray(problem.task.a, dtype=np.float64)
         self.b = np.ascontiguousarray(problem.task.b, dtype=np.float64)
+        # --per-second: the cycle time as a fourth axis, weighted -rate (no |.| term)
+        self.D = None if problem.dur is None else np.asarray(problem.dur, dtype=np.float64)
+        self.T4 = None if self.D is None else np.ascontiguousarray(
+            np.concatenate([self.T, self.D[None]]))
         self.deadline = deadline
         self.searches = 0
         self.totals = dict.fromkeys(STATS, 0)
-        self.integral = bool(np.all(np.abs(self.T - np.round(self.T)) < 1e-9)
-                             and np.all(self.a == np.round(self.a))
-                             and np.all(self.b == np.round(self.b)))
+        self.integral = self.D is None and bool(
+            np.all(np.abs(self.T - np.round(self.T)) < 1e-9)
+            and np.all(self.a == np.round(self.a)) and np.all(self.b == np.round(self.b)))
 
     def cost(self, cycle) -> float:
         c = list(cycle)
@@ -174,10 +184,19 @@ class Solver:
         J = self.T[:, c, nxt].sum(axis=1)
         return float(self.a @ J - self.b @ np.abs(J))
 
+    def duration(self, cycle) -> float:
+        c = list(cycle)
+        return float(self.D[c, c[1:] + c[:1]].sum())
+
     def search(self, region: Region | None = None, pool=(), cap: int = 1,
                floor: float = -math.inf, margin: float = TIE, stop_first: bool = False,
-               exclude=()) -> Search:
+               exclude=(), rate: float | None = None) -> Search:
+        """One bnb_search; with ``rate``, of cost - rate·D (the pool's costs are that)."""
         k = self.k
+        if rate is None:
+            T, a, b = self.T, self.a, self.b
+        else:
+            T, a, b = self.T4, np.append(self.a, -rate), np.append(self.b, 0.0)
         region = region or Region(k)
         excl = list(exclude)
         if len(excl) > EXCLUDE_MAX:
@@ -196,7 +215,7 @@ class Solver:
         stats = np.zeros(len(STATS), dtype=np.int64)
         left = self.deadline - time.perf_counter()
         rc = self.lib.bnb_search(
-            k, 3, self.T, self.a, self.b, np.ascontiguousarray(region.cells), region.forced,
+            k, len(a), T, a, b, np.ascontiguousarray(region.cells), region.forced,
             region.max_len, ex, ex_len, len(excl), buf, blen, bcost, cap, n,
             floor, margin, TIE_TOL, STOP_FIRST if stop_first else 0,
             max(left, 0.0), 0, bound, stats)
@@ -231,6 +250,8 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
     deadline = t0 + (time_limit if time_limit is not None else 1e9)
     sv = Solver(problem, deadline)
     k = sv.k
+    if sv.D is not None:
+        return solve_top_rate(sv, n, progress, t0)
     progress(f"K = {k}: the best cost (branch and bound)")
     hc, _, hpool = best_circuit(sv.T, sv.a, sv.b, deadline=deadline)
     start = sorted({canonical(c) for c in [hc, *hpool]},
@@ -271,6 +292,71 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
         chosen += [c for c in known if c not in chosen][: n - len(above) - len(chosen)]
     stats["probes"] = sv.searches - 1
     return _done(sv, above + chosen, True, 0.0, stats, t0)
+
+
+def solve_top_rate(sv: Solver, n: int, progress, t0: float) -> BnbOutcome:
+    """--per-second: the n best rates cost / D, by Dinkelbach's method per place. Each
+    search maximises cost - rate·D (the places before excluded), rate the best one found;
+    when nothing beats 0 the rate is optimal, and the search's pool, ordered by value and
+    then by the tie-break, has the first circuit of that rate in front. Starts: the rate
+    heuristic's circuits (``host.gaits.heuristic.best_ratio_circuits``)."""
+    from host.gaits.heuristic import best_ratio_circuits
+    from host.gaits.ratio import RATIO_START_PER_K, RATIO_START_S
+
+    k = sv.k
+    progress(f"K = {k}: the best rate (branch and bound, Dinkelbach)")
+    budget = RATIO_START_S + k * RATIO_START_PER_K
+    starts = best_ratio_circuits(sv.T, sv.a, sv.b, sv.D,
+                                 deadline=min(sv.deadline, time.perf_counter() + budget))
+    chosen: list[tuple[int, ...]] = []
+    optimal, gap = True, 0.0
+    stats: dict = {"tie_break_proven": True, "tie_break_limit": False, "proven_cycles": [],
+                   "dinkelbach_steps": 0}
+    for place in range(1, n + 1):
+        left = [c for c in starts if c not in chosen]
+        best = left[0] if left else None
+        rate = -math.inf if best is None else sv.cost(best) / sv.duration(best)
+        while True:
+            progress(f"place {place}: a rate above {rate:.6g} per s?")
+            stats["dinkelbach_steps"] += 1
+            s = sv.search(pool=[best] if best is not None else (), rate=None
+                          if not math.isfinite(rate) else rate, exclude=chosen)
+            if not s.complete:  # time limit: keep a better rate if one was found
+                optimal = False
+                if s.pool and (best is None or s.pool[0][1] > 0):
+                    best = s.pool[0][0]
+                gap = _rate_gap(sv, best, rate, s.bound)
+                break
+            if not s.pool:
+                break
+            c, v = s.pool[0]
+            if not math.isfinite(rate) or v > TIE_TOL * max(1.0, sv.duration(c)):
+                best, rate = c, sv.cost(c) / sv.duration(c)
+                continue
+            best = c  # nothing above the rate: the first circuit of this rate
+            break
+        if best is None:
+            break
+        chosen.append(best)
+        if not optimal:
+            break
+        stats["proven_cycles"].append(best)
+    stats["cost_seconds"] = None
+    return _done(sv, chosen, optimal, gap, stats, t0)
+
+
+def _rate_gap(sv: Solver, best, rate: float, bound: float) -> float | None:
+    """Relative gap of best's rate under a time limit: every circuit left has
+    cost - rate·D <= bound, so its rate is at most rate + bound / D, and D is at least
+    twice the shortest transition time."""
+    from host.gaits.model import rel_gap
+
+    if best is None or not math.isfinite(rate) or not math.isfinite(bound):
+        return None
+    k = sv.k
+    d_min = 2.0 * float(np.min(sv.D[~np.eye(k, dtype=bool)]))
+    value = sv.cost(best) / sv.duration(best)
+    return rel_gap(max(rate, value) + max(bound, 0.0) / d_min, value)
 
 
 class _Limit(Exception):

@@ -1,8 +1,8 @@
 """Exact gait optimisation at any K: a MILP over the arcs, solved with HiGHS
 (``scipy.optimize.milp``), single cycle by lazy connectivity cuts.
 
-It solves ``--method milp`` and every objective beyond the plain task cost (--risk,
---max-std, --per-second). For the plain cost, ``auto`` runs the branch and bound of
+It solves ``--method milp`` and the objectives with the learned std (--risk,
+--max-std). For the plain cost and --per-second, ``auto`` runs the branch and bound of
 ``host.gaits.bnb`` instead: on the bench's instances it is faster at every K (make bench
 prints both, on the same instances, and checks that they return the same gait).
 

@@ -3,8 +3,8 @@
 ``method="enumerate"`` scores every elementary circuit (K <= 10); ``"milp"`` solves
 exactly at any K (``host.gaits.milp``); ``"bnb"`` solves the plain task cost exactly
 by branch and bound in C (``host.gaits.bnb``, K <= 128); ``"auto"`` enumerates up to
-K = 8 and above it takes the branch and bound where it applies (no --risk, --max-std or
---per-second, its library built), else the MILP. All rank with the same tie-break:
+K = 8 and above it takes the branch and bound where it applies (no --risk or --max-std,
+its library built), else the MILP. All rank with the same tie-break:
 equal costs (within ``TIE_TOL``) go to fewer transitions, then to the canonical order
 (each circuit rotated to start at its smallest state index, compared lexicographically).
 """

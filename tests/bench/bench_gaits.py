@@ -8,7 +8,8 @@
   the two exact methods must return the same gait;
 * --top 5 at K = 32 and 64, branch and bound against the MILP;
 * real-valued rewards like learned means (the M-limb generator) at K = 32 and 64: the
-  branch and bound, the MILP with and without the non-integral levels.
+  branch and bound, the MILP with and without the non-integral levels;
+* --risk (the MILP only) and --per-second (both).
 
 Adaptive learning is in bench_adaptive.py.
 """
@@ -289,13 +290,19 @@ def _per_second_rows() -> list[tuple[str, str, str]]:
             ratio.RATIO_MERGED = True
         tc, _ = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
                                             time_limit=300))
+        tn, rn = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="bnb",
+                                             per_second=True, time_limit=300))
         state = "proven optimal" if res.optimal else f"gap {res.gap}"
         same = "same gait" if base.best.states == res.best.states else "A DIFFERENT GAIT"
-        rows.append((f"MILP K={r.K} seed {seed} random [-10,10] --per-second",
-                     f"{t:.2f} s, {state}, {res.best.cost:.6g} per s, "
-                     f"{res.stats.get('solves')} solves",
-                     f"lam = 0 start, tie search apart: {tb:.2f} s (x{tb / t:.1f}, "
-                     f"{base.stats.get('solves')} solves, {same}); the cost alone: {tc:.2f} s"))
+        agree = "the same gait" if rn.best.states == res.best.states else "A DIFFERENT GAIT"
+        rows.append((f"exact K={r.K} seed {seed} random [-10,10] --per-second",
+                     f"branch and bound {tn:.2f} s, "
+                     f"{'proven optimal' if rn.optimal else 'not proven'}, "
+                     f"{rn.stats.get('dinkelbach_steps')} searches, {agree}",
+                     f"MILP {t:.2f} s ({state}, {res.best.cost:.6g} per s, "
+                     f"{res.stats.get('solves')} solves); its lam = 0 start, tie search "
+                     f"apart: {tb:.2f} s ({base.stats.get('solves')} solves, {same}); the "
+                     f"cost alone: {tc:.2f} s"))
     return rows
 
 

@@ -52,6 +52,29 @@ def test_agrees_with_the_enumeration_at_k8_and_k9(seed: int, top: int, kind: str
         assert np.allclose([g.cost for g in b.ranked], [g.cost for g in e.ranked])
 
 
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10_000), st.integers(1, 4), st.sampled_from(["integer", "real"]),
+       st.sampled_from([(2, 2), (3, 2), (2, 3)]))
+def test_per_second_agrees_with_the_enumeration(seed: int, top: int, kind: str,
+                                                 shape: tuple[int, int]) -> None:
+    """Dinkelbach per place: the same best rates, in the same order."""
+    r = random_rewards(*shape, seed=seed, integer=kind == "integer", with_durations=True)
+    for task in ("translate+x", "rotate-"):
+        e = optimize(r, task=task, top=top, method="enumerate", per_second=True)
+        b = optimize(r, task=task, top=top, method="bnb", per_second=True)
+        assert b.optimal and b.method == "bnb"
+        assert [g.indices for g in b.ranked] == [g.indices for g in e.ranked], task
+        assert np.allclose([g.cost for g in b.ranked], [g.cost for g in e.ranked])
+
+
+def test_per_second_agrees_with_the_milp_at_k16() -> None:
+    r = random_rewards(4, 2, seed=1, with_durations=True)
+    m = optimize(r, "translate+x", top=2, method="milp", per_second=True)
+    b = optimize(r, "translate+x", top=2, method="bnb", per_second=True)
+    assert b.optimal and m.optimal
+    assert [g.indices for g in b.ranked] == [g.indices for g in m.ranked]
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_agrees_with_the_milp_at_k16(seed: int) -> None:
     r = random_rewards(4, 2, seed=seed)
@@ -69,11 +92,12 @@ def test_custom_weights_and_real_costs_at_k16() -> None:
     assert _ranked(b) == _ranked(m)
 
 
-def test_auto_takes_it_above_k8_for_the_plain_cost_only() -> None:
+def test_auto_takes_it_above_k8_except_for_the_std() -> None:
     r = random_rewards(4, 2, seed=0, with_std=True, with_durations=True)
     assert optimize(r, top=1).method == "bnb"
+    assert optimize(r, top=1, per_second=True).method == "bnb"
     assert optimize(r, top=1, risk=1.0).method == "milp"
-    assert optimize(r, top=1, per_second=True).method == "milp"
+    assert optimize(r, top=1, max_std=50.0).method == "milp"
     assert optimize(random_rewards(3, 2, seed=0), top=1).method == "enumerate"
 
 

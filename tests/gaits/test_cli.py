@@ -73,12 +73,16 @@ def test_time_limit_reports_the_gap(tmp_path: Path, capsys, method: str, m: int)
     assert d["gap"] > 0 and d["proven_places"] == 0
 
 
-def test_per_second_time_limit_in_text_and_json(tmp_path: Path, capsys) -> None:
-    """--per-second at K = 16 stopped after 0.6 s: exit 0, unproven with a gap in the
-    JSON; the text says the cost is per second and that the time limit was reached."""
+@pytest.mark.parametrize("method, m", [("milp", 4), ("bnb", 6)])
+def test_per_second_time_limit_in_text_and_json(tmp_path: Path, capsys, method: str,
+                                                m: int) -> None:
+    """--per-second stopped after 0.6 s (K = 16 for the MILP, 64 for the branch and
+    bound): exit 0, unproven with a gap in the JSON; the text says the cost is per second
+    and that the time limit was reached."""
     f = tmp_path / "r.json"
-    save(random_rewards(4, 2, seed=1, with_durations=True), f)
-    args = ("optimize", str(f), "--per-second", "--top", "1", "--time-limit", "0.6")
+    save(random_rewards(m, 2, seed=1, with_durations=True), f)
+    args = ("optimize", str(f), "--per-second", "--top", "1", "--time-limit", "0.6",
+            "--method", method)
     code, out, _ = run(capsys, *args, "--json")
     d = json.loads(out)
     assert code == 0 and d["optimal"] is False and 0 < d["gap"] < 1

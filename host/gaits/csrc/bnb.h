@@ -34,7 +34,7 @@
 #include <stdint.h>
 
 #define BNB_MAX_K 128
-#define BNB_MAX_AXES 3
+#define BNB_MAX_AXES 4 /* x, y, theta, and --per-second's cycle time (a = -rate, b = 0) */
 #define BNB_VERSION 1
 #define BNB_EXCLUDE_MAX 512 /* circuits kept out of the pool, at most */
 
