@@ -65,6 +65,7 @@ import numpy as np
 
 from host.gaits import clib
 from host.gaits.circuits import canonical
+from host.gaits.narrowing import quiet
 from host.gaits.objective import Problem
 from host.gaits.result import TIE_TOL
 
@@ -245,7 +246,7 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
     from host.gaits.heuristic import best_circuit
     from host.gaits.model import rel_gap
 
-    progress = progress or (lambda _line: None)
+    progress = progress or quiet
     t0 = time.perf_counter()
     deadline = t0 + (time_limit if time_limit is not None else 1e9)
     sv = Solver(problem, deadline)
@@ -258,8 +259,8 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
                    key=lambda c: (-sv.cost(c), len(c), c))[:n]
     first = sv.search(pool=start, cap=n, margin=STRICT if sv.integral else TIE)
     pool = first.pool
-    stats = {"searches": 0, "probes": 0, "seconds": 0.0, "cost_seconds": None,
-             "tie_break_proven": True, "tie_break_limit": False, "proven_cycles": []}
+    stats = {"probes": 0, "cost_seconds": None, "tie_break_proven": True,
+             "tie_break_limit": False, "proven_cycles": []}
     if not first.complete:  # time limit: what beats the open bound is proven
         proven = [c for c, v in pool if v >= first.bound - 1e-9 * max(1.0, abs(v))]
         at = len(proven)
@@ -374,7 +375,7 @@ class _Probes:
 
     def __init__(self, sv: Solver, cost: float, exclude: list, progress=None):
         self.sv, self.k, self.cost, self.exclude = sv, sv.k, cost, exclude
-        self.progress = progress or (lambda _line: None)
+        self.progress = progress or quiet
 
     def ask(self, region: Region) -> tuple[int, ...] | None:
         s = self.sv.search(region, floor=self.cost, stop_first=True, exclude=self.exclude)

@@ -138,6 +138,17 @@ def _heuristic_rows() -> list[tuple[str, str, str]]:
     return rows
 
 
+def _best_of(repeat: int, r, method: str):
+    """The fastest of ``repeat`` top-1 solves, when its cost was proven, and its answer."""
+    times, cost_times = [], []
+    for _ in range(repeat):
+        t, res = _timed(lambda: optimize(r, "translate+x", top=1, method=method,
+                                         time_limit=300))
+        times.append(t)
+        cost_times.append(res.stats.get("cost_seconds") or t)
+    return min(times), min(cost_times), res
+
+
 def _milp_rows() -> list[tuple[str, str, str]]:
     """Issue #7's goal: K = 16 < 1 s, K = 32 < 5 s, K = 64 < 30 s, proven optimal, each
     next to the rooted-MTZ baseline measured in the same run. Seed 0 is the goal's
@@ -148,18 +159,8 @@ def _milp_rows() -> list[tuple[str, str, str]]:
         for seed in seeds:
             r = random_rewards(m, 2, seed=seed)
             k = r.K
-            b_times, b_cost = [], []
-            for _ in range(repeat):
-                t, rb = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="bnb",
-                                                    time_limit=300))
-                b_times.append(t)
-                b_cost.append(rb.stats.get("cost_seconds") or t)
-            times, cost_times = [], []
-            for _ in range(repeat):
-                t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
-                                                     time_limit=300))
-                times.append(t)
-                cost_times.append(res.stats.get("cost_seconds") or t)
+            b_time, b_cost, rb = _best_of(repeat, r, "bnb")
+            m_time, m_cost, res = _best_of(repeat, r, "milp")
             p = build_problem(r, Objective(TASKS["translate+x"]))
             base = _baseline(p, k) if seed == 0 or k == 16 else "(baseline: seed 0 only)"
             if k > milp.LEX_MAX_K:  # the second core's share (host.gaits.parallel)
@@ -175,12 +176,12 @@ def _milp_rows() -> list[tuple[str, str, str]]:
             mstate = "proven" if res.optimal else f"gap {res.gap}"
             best = f"min of {repeat}" if repeat > 1 else "one run"
             rows.append((f"exact K={k} seed {seed} random [-10,10] translate+x",
-                         f"branch and bound {min(b_times):.2f} s ({best}), {state} with "
-                         f"the enumeration's tie-break (the cost at {min(b_cost):.2f} s), "
+                         f"branch and bound {b_time:.2f} s ({best}), {state} with "
+                         f"the enumeration's tie-break (the cost at {b_cost:.2f} s), "
                          f"{rb.stats.get('nodes', 0):,} nodes, {rb.stats.get('searches')} "
                          f"searches; cost {rb.best.cost:g}, {len(rb.best.states)} states",
-                         f"MILP {min(times):.2f} s ({mstate}, the cost at "
-                         f"{min(cost_times):.2f} s, {agree}); {base}; goal {GOAL_S[k]:g} s"))
+                         f"MILP {m_time:.2f} s ({mstate}, the cost at "
+                         f"{m_cost:.2f} s, {agree}); {base}; goal {GOAL_S[k]:g} s"))
     return rows
 
 

@@ -101,27 +101,28 @@ def test_csv_source_rereads_a_growing_file(tmp_path):
     assert src.pose().x_mm == pytest.approx(2)
 
 
-def test_csv_source_waits_out_a_file_read_mid_write(tmp_path, monkeypatch):
-    """A re-read that finds the file empty (the tracker truncated it to write it again)
-    keeps the last good track and reads again; the race the test above can hit."""
+def _waiting_csv(tmp_path, wait: float):
+    """A csv source started on a one-row file, asked for a pose after its data ends."""
     f = tmp_path / "live.csv"
     f.write_text("t,x,y,theta\n0,0,0,0\n")
-    src = make_pose_source(f"csv:{f},wait=2")
+    src = make_pose_source(f"csv:{f},wait={wait}")
     dev = FakeDevice()
     src.start(dev)
     dev.t = 1.0
+    return src
+
+
+def test_csv_source_waits_out_a_file_read_mid_write(tmp_path, monkeypatch):
+    """A re-read that finds the file empty (the tracker truncated it to write it again)
+    keeps the last good track and reads again; the race the test above can hit."""
+    src = _waiting_csv(tmp_path, 2)
     reads = iter(["", "t,x,y,theta\n0,0,0,0\n2,4,0,0\n"])
     monkeypatch.setattr(type(src.path), "read_text", lambda self, **kw: next(reads))
     assert src.pose().x_mm == pytest.approx(2)
 
 
 def test_csv_source_reports_a_file_that_stays_unreadable(tmp_path, monkeypatch):
-    f = tmp_path / "live.csv"
-    f.write_text("t,x,y,theta\n0,0,0,0\n")
-    src = make_pose_source(f"csv:{f},wait=0.2")
-    dev = FakeDevice()
-    src.start(dev)
-    dev.t = 1.0
+    src = _waiting_csv(tmp_path, 0.2)
     monkeypatch.setattr(type(src.path), "read_text", lambda self, **kw: "")
     with pytest.raises(UsageError, match="the file is empty"):
         src.pose()
