@@ -76,7 +76,7 @@ VERSION = 1  # BNB_VERSION
 STATS = ("nodes", "assignments", "augmentations", "pruned_first", "max_depth")
 ERRORS = {-1: "k outside [2, 128]", -2: "an argument out of range", -3: "out of memory",
           -4: "a starting circuit outside the region"}
-DONE, LIMIT = 0, 2
+DONE = 0  # BNB_DONE (BNB_LIMIT = 2: the search was cut short)
 STOP_FIRST = 1
 STRICT = 1.0 - 1e-6  # integral costs: prune below the last cost + 1
 TIE = -1e-6  # ... or below the last cost itself
@@ -163,7 +163,6 @@ class Solver:
         if lib is None:
             raise RuntimeError(f"{LIB_PATH} is not loaded: run `make host-native`")
         self.lib = lib
-        self.p = problem
         self.k = problem.k
         self.T = np.ascontiguousarray(problem.T, dtype=np.float64)
         self.a = np.ascontiguousarray(problem.task.a, dtype=np.float64)

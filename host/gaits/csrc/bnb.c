@@ -47,7 +47,7 @@ typedef struct {
     int32_t *pool, *plen;
     double *pcost;
     int pn, pcap;
-    const int32_t *excl, *excl_len;
+    const int32_t *excl_len;
     const int32_t *excl_at[BNB_MAX_EXCLUDE];
     int n_excl;
     /* Dijkstra scratch */
@@ -179,7 +179,7 @@ static void successor(const Ctx *c, const Ap *ap, int32_t *succ)
         succ[ap->p[j] - 1] = j - 1;
 }
 
-static double circuit_cost(const Ctx *c, const int32_t *cyc, int len, double *J)
+static double circuit_cost(const Ctx *c, const int32_t *cyc, int len)
 {
     const int k = c->k, kk = k * k;
     double cost = 0.0;
@@ -187,8 +187,6 @@ static double circuit_cost(const Ctx *c, const int32_t *cyc, int len, double *J)
         double s = 0.0;
         for (int t = 0; t < len; t++)
             s += c->T[L * kk + cyc[t] * k + cyc[(t + 1) % len]];
-        if (J)
-            J[L] = s;
         cost += c->a[L] * s - c->b[L] * fabs(s);
     }
     return cost;
@@ -255,7 +253,7 @@ static void offer(Ctx *c, const int32_t *cyc, int len)
 {
     int32_t can[BNB_MAX_K];
     const int k = c->k;
-    const double cost = circuit_cost(c, cyc, len, NULL);
+    const double cost = circuit_cost(c, cyc, len);
     if (cost < c->floor - tie_abs(c, c->floor))
         return;
     canonical(cyc, len, can);
