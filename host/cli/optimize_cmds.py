@@ -23,10 +23,10 @@ cost: desired motion minus the sum of |residual motions| (paper Eqs. S_x, S_±θ
 translate+x = J_x - (|J_y| + |J_θ|). --weights: AXIS=W terms; W > 0 desired motion,
 W < 0 penalised |residual|, --weights=-x=1,... desired motion along -x.
 
-methods: above K = 8, auto runs the branch and bound (bnb, in C) for the task cost and
---per-second, and the MILP (HiGHS) for --risk and --max-std. Random K = 32 rewards: the
-best gait in 0.3-1.3 s and five in 2-4 s with bnb; 3-9 s and 50-120 s with the MILP,
-where each runner-up proves again that no other circuit beats it.
+methods: above K = 8, auto runs the branch and bound (bnb, in C) for every objective;
+the MILP (HiGHS) solves them all too. Random K = 32 rewards: the best gait in 0.3-1.3 s
+and five in 2-4 s with bnb; 3-9 s and 50-120 s with the MILP, where each runner-up
+proves again that no other circuit beats it. --risk 1: RISK_FIGURES.
 --time-limit stops either; the answer then says which places are proven, and the gap.
 
 On a terminal, a status line on stderr shows what the search is doing (the best cost,
@@ -57,8 +57,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "(sd, p_beats_still, p_beats_runner_up, min_trials, clear: p_beats_still >= "
                    "0.95; null without them)")
     p.add_argument("--method", default="auto", choices=METHODS,
-                   help="auto (enumerate up to K = 8; above, the branch and bound, or "
-                        "the MILP for --risk and --max-std), "
+                   help="auto (enumerate up to K = 8; above, the branch and bound), "
                         "enumerate (K <= 10), bnb (branch and bound on assignment bounds, "
                         "in C, K <= 128), milp (HiGHS, any objective)")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",

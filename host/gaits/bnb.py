@@ -1,8 +1,6 @@
 """Exact gait optimisation by branch and bound on Lagrangian assignment bounds, in C.
 
-``manduca optimize --method bnb`` (and ``auto`` above K = 8 for the task cost and
---per-second; --risk and --max-std, which need the std, stay with the MILP of
-``host.gaits.milp``).
+``manduca optimize --method bnb`` (and ``auto`` above K = 8, every objective).
 The search itself is ``host/gaits/csrc/bnb.c`` (built as ``build/host/libmanduca_bnb.so``
 by ``make host-native``); this module asks it the questions that make up an answer:
 
@@ -72,16 +70,25 @@ from host.gaits.result import TIE_TOL
 LIB_PATH = Path(__file__).resolve().parents[2] / "build" / "host" / "libmanduca_bnb.so"
 MAX_K = 128  # BNB_MAX_K
 EXCLUDE_MAX = 512  # BNB_EXCLUDE_MAX
-VERSION = 1  # BNB_VERSION
+VERSION = 2  # BNB_VERSION
 STATS = ("nodes", "assignments", "augmentations", "pruned_first", "max_depth")
 ERRORS = {-1: "k outside [2, 128]", -2: "an argument out of range", -3: "out of memory",
           -4: "a starting circuit outside the region"}
 DONE = 0  # BNB_DONE (BNB_LIMIT = 2: the search was cut short)
 STOP_FIRST = 1
+POLISH_STEPS = 20  # --risk's tangent steps at most (measured: 1-2 then none better)
 STRICT = 1.0 - 1e-6  # integral costs: prune below the last cost + 1
 TIE = -1e-6  # ... or below the last cost itself
 
 _i32p, _f64p, _u8p, _i64p = clib.I32P, clib.F64P, clib.U8P, clib.I64P
+
+
+class _OptF64P:
+    """A float64 array, or None for a NULL pointer (the side constraint's weights)."""
+
+    @classmethod
+    def from_param(cls, obj):
+        return None if obj is None else _f64p.from_param(obj)
 
 
 @functools.lru_cache(maxsize=1)
@@ -94,6 +101,7 @@ def library() -> ctypes.CDLL | None:
     lib.bnb_search.argtypes = [
         ctypes.c_int, ctypes.c_int, _f64p, _f64p, _f64p,  # k, axes, T, a, b
         _u8p, _i32p, ctypes.c_int,  # region, forced, max_len
+        _OptF64P, ctypes.c_double, ctypes.c_double,  # side, side_lo, side_hi
         _i32p, _i32p, ctypes.c_int,  # exclude, exclude_len, n_exclude
         _i32p, _i32p, _f64p, ctypes.c_int, _i32p,  # pool, pool_len, pool_cost, cap, n
         ctypes.c_double, ctypes.c_double, ctypes.c_double, ctypes.c_int,  # floor .. flags
@@ -103,9 +111,6 @@ def library() -> ctypes.CDLL | None:
 
 def why_not(problem: Problem) -> str | None:
     """None when the branch and bound solves this problem, else why not."""
-    o = problem.objective
-    if o.risk or o.max_std is not None:
-        return "--risk and --max-std are solved by the MILP (--method milp)"
     if not 2 <= problem.k <= MAX_K:
         return f"it handles K = 2 to {MAX_K} states"
     if library() is None:
@@ -171,6 +176,11 @@ class Solver:
         self.D = None if problem.dur is None else np.asarray(problem.dur, dtype=np.float64)
         self.T4 = None if self.D is None else np.ascontiguousarray(
             np.concatenate([self.T, self.D[None]]))
+        # --max-std: every search within V <= max_std^2; --risk: V's intervals
+        self.var = np.ascontiguousarray(problem.var, dtype=np.float64)
+        ms = problem.objective.max_std
+        self.cap = None if ms is None else ms * ms + 1e-9
+        self.risk = problem.objective.risk
         self.deadline = deadline
         self.searches = 0
         self.totals = dict.fromkeys(STATS, 0)
@@ -188,15 +198,45 @@ class Solver:
         c = list(cycle)
         return float(self.D[c, c[1:] + c[:1]].sum())
 
+    def variance(self, cycle) -> float:
+        c = list(cycle)
+        return float(self.var[c, c[1:] + c[:1]].sum())
+
+    def allowed(self, cycle) -> bool:
+        """Within --max-std's cap (always, without one)."""
+        return self.cap is None or self.variance(cycle) <= self.cap
+
+    def with_fallback(self, starts: list) -> list | None:
+        """The allowed starts; with --max-std and none allowed, the circuit of least V
+        (a search without a start circuit would have no floor to prune by); None: no
+        circuit is within the cap at all."""
+        from host.gaits.risk import least_variance
+
+        ok = [c for c in starts if self.allowed(c)]
+        if self.cap is None or ok:
+            return ok
+        least = least_variance(self.var)
+        return [least] if self.allowed(least) else None
+
     def search(self, region: Region | None = None, pool=(), cap: int = 1,
                floor: float = -math.inf, margin: float = TIE, stop_first: bool = False,
-               exclude=(), rate: float | None = None) -> Search:
-        """One bnb_search; with ``rate``, of cost - rate·D (the pool's costs are that)."""
+               exclude=(), rate: float | None = None, lin: np.ndarray | None = None,
+               side: tuple[float, float] | None = None) -> Search:
+        """One bnb_search; with ``rate``, of cost - rate·D, with ``lin`` (k x k), of
+        cost + the sum of lin over the arcs (the pool's costs are that). ``side``: V
+        within (lo, hi), and always within --max-std's cap."""
         k = self.k
-        if rate is None:
-            T, a, b = self.T, self.a, self.b
-        else:
+        if rate is not None:
             T, a, b = self.T4, np.append(self.a, -rate), np.append(self.b, 0.0)
+        elif lin is not None:
+            T = np.ascontiguousarray(np.concatenate([self.T, np.asarray(lin, float)[None]]))
+            a, b = np.append(self.a, 1.0), np.append(self.b, 0.0)
+        else:
+            T, a, b = self.T, self.a, self.b
+        lo, hi = side if side is not None else (-math.inf, math.inf)
+        if self.cap is not None:
+            hi = min(hi, self.cap)
+        constrained = side is not None or self.cap is not None
         region = region or Region(k)
         excl = list(exclude)
         if len(excl) > EXCLUDE_MAX:
@@ -216,7 +256,8 @@ class Solver:
         left = self.deadline - time.perf_counter()
         rc = self.lib.bnb_search(
             k, len(a), T, a, b, np.ascontiguousarray(region.cells), region.forced,
-            region.max_len, ex, ex_len, len(excl), buf, blen, bcost, cap, n,
+            region.max_len, self.var if constrained else None, lo, hi,
+            ex, ex_len, len(excl), buf, blen, bcost, cap, n,
             floor, margin, TIE_TOL, STOP_FIRST if stop_first else 0,
             max(left, 0.0), 0, bound, stats)
         if rc < 0:
@@ -230,6 +271,66 @@ class Solver:
                for q in range(int(n[0]))]
         return Search(out, rc == DONE, float(bound[0]), st)
 
+    def interval(self, problem: Problem, exclude: list, lo: float, hi: float,
+                 deadline: float, best_val: float = -math.inf, lam: float = 0.0,
+                 strict: bool = False):
+        """--risk's interval solve (``host.gaits.risk``, in place of its MILP): max
+        cost - K·chord(V) - lam·D with lo <= V <= hi, over the circuits not excluded
+        whose chord value beats ``best_val`` (by more than risk.TOL; ``strict``: or
+        equals it). (cycle, its chord value); (None, -inf): none there; under the time
+        limit the open bound instead, with the best found or None."""
+        from host.gaits import risk
+
+        r = self.risk
+        slope, intercept = risk.chord(lo, hi)
+        lin = -r * slope * self.var
+        if lam:
+            lin = lin - lam * self.D
+        floor = -math.inf
+        if math.isfinite(best_val):
+            floor = best_val + (0.0 if strict else risk.TOL * max(1.0, abs(best_val))) \
+                + r * intercept
+        self.deadline = deadline
+        s = self.search(floor=floor, lin=lin, side=(lo - 1e-9, hi + 1e-9), exclude=exclude)
+        best = s.pool[0] if s.pool else None
+        if s.complete:
+            return (None, -math.inf) if best is None else (best[0], best[1] - r * intercept)
+        top = max(s.bound, best[1] if best else -math.inf)
+        return (best[0] if best else None), top - r * intercept
+
+    def polish(self, problem: Problem, cyc: tuple[int, ...], exclude: list,
+               deadline: float, lam: float = 0.0) -> tuple[int, ...]:
+        """--risk's start, improved by tangents: -r·sqrt(V) >= -r·(V / 2t + t / 2) with
+        equality at t = sqrt(V), so the circuit that maximises cost - r·V / 2t - lam·D
+        at the start's t is at least as good; repeat from it until no circuit beats the
+        last (each step a search above the last's value). K = 32 seeds 0 / 1: the
+        optimum after one step (3.3 / 0.8 s); the interval search from there."""
+        from host.gaits.risk import TOL
+
+        r = self.risk
+
+        def value(c) -> float:
+            v = self.cost(c) - r * math.sqrt(max(self.variance(c), 0.0))
+            return v - lam * self.duration(c) if lam else v
+
+        self.deadline = deadline
+        for _ in range(POLISH_STEPS):
+            t = math.sqrt(max(self.variance(cyc), 0.0))
+            if t <= 0.0 or not r:
+                break
+            lin = -r * self.var / (2.0 * t)
+            if lam:
+                lin = lin - lam * self.D
+            v = value(cyc)
+            s = self.search(floor=v + r * t / 2 + TOL * max(1.0, abs(v)), lin=lin,
+                            exclude=exclude)
+            if not s.pool or value(s.pool[0][0]) <= v:
+                break
+            cyc = s.pool[0][0]
+            if not s.complete:
+                break
+        return cyc
+
 
 @dataclass
 class BnbOutcome:
@@ -237,6 +338,21 @@ class BnbOutcome:
     optimal: bool
     gap: float | None
     stats: dict
+    infeasible: bool = False  # proven: no circuit within --max-std
+
+
+def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
+                   progress=None) -> BnbOutcome:
+    """--risk: ``host.gaits.risk``'s interval search over V, each interval one branch
+    and bound (``Solver.interval``: V's interval as the side constraint, the chord's
+    slope on V as a fourth axis) instead of a MILP."""
+    from host.gaits.risk import solve_top_risk as interval_search
+
+    sv = Solver(problem, math.inf)
+    out = interval_search(problem, n, time_limit, progress or quiet, backend=sv)
+    stats = {**out.stats, **sv.totals, "searches": sv.searches}
+    return BnbOutcome(out.cycles, out.optimal, out.gap, stats,
+                      infeasible=not out.cycles and out.optimal)
 
 
 def solve_top(problem: Problem, n: int, time_limit: float | None,
@@ -254,12 +370,14 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
         return solve_top_rate(sv, n, progress, t0)
     progress(f"K = {k}: the best cost (branch and bound)")
     hc, _, hpool = best_circuit(sv.T, sv.a, sv.b, deadline=deadline)
-    start = sorted({canonical(c) for c in [hc, *hpool]},
-                   key=lambda c: (-sv.cost(c), len(c), c))[:n]
-    first = sv.search(pool=start, cap=n, margin=STRICT if sv.integral else TIE)
-    pool = first.pool
     stats = {"probes": 0, "cost_seconds": None, "tie_break_proven": True,
              "tie_break_limit": False, "proven_cycles": []}
+    ok = sv.with_fallback([canonical(c) for c in [hc, *hpool]])
+    if ok is None:
+        return _done(sv, [], True, 0.0, stats, t0)  # nothing within --max-std
+    start = sorted(set(ok), key=lambda c: (-sv.cost(c), len(c), c))[:n]
+    first = sv.search(pool=start, cap=n, margin=STRICT if sv.integral else TIE)
+    pool = first.pool
     if not first.complete:  # time limit: what beats the open bound is proven
         proven = [c for c, v in pool if v >= first.bound - 1e-9 * max(1.0, abs(v))]
         at = len(proven)
@@ -306,12 +424,15 @@ def solve_top_rate(sv: Solver, n: int, progress, t0: float) -> BnbOutcome:
     k = sv.k
     progress(f"K = {k}: the best rate (branch and bound, Dinkelbach)")
     budget = RATIO_START_S + k * RATIO_START_PER_K
-    starts = best_ratio_circuits(sv.T, sv.a, sv.b, sv.D,
-                                 deadline=min(sv.deadline, time.perf_counter() + budget))
+    starts = sv.with_fallback(best_ratio_circuits(
+        sv.T, sv.a, sv.b, sv.D, deadline=min(sv.deadline, time.perf_counter() + budget)))
     chosen: list[tuple[int, ...]] = []
     optimal, gap = True, 0.0
     stats: dict = {"tie_break_proven": True, "tie_break_limit": False, "proven_cycles": [],
                    "dinkelbach_steps": 0}
+    if starts is None:
+        stats["cost_seconds"] = None
+        return _done(sv, [], True, 0.0, stats, t0)  # nothing within --max-std
     for place in range(1, n + 1):
         left = [c for c in starts if c not in chosen]
         best = left[0] if left else None
@@ -462,4 +583,4 @@ def _done(sv: Solver, cycles, optimal: bool, gap: float | None, stats: dict,
     stats.update(sv.totals)
     stats["searches"] = sv.searches
     stats["seconds"] = time.perf_counter() - t0
-    return BnbOutcome(list(cycles), optimal, gap, stats)
+    return BnbOutcome(list(cycles), optimal, gap, stats, infeasible=not cycles and optimal)

@@ -1,10 +1,10 @@
 """Exact gait optimisation at any K: a MILP over the arcs, solved with HiGHS
 (``scipy.optimize.milp``), single cycle by lazy connectivity cuts.
 
-It solves ``--method milp`` and the objectives with the learned std (--risk,
---max-std). For the plain cost and --per-second, ``auto`` runs the branch and bound of
-``host.gaits.bnb`` instead: on the bench's instances it is faster at every K (make bench
-prints both, on the same instances, and checks that they return the same gait).
+It solves ``--method milp``. ``auto`` runs the branch and bound of ``host.gaits.bnb``
+instead (every objective, K <= 128): on the bench's instances it is faster at every K
+(make bench prints both, on the same instances, and checks that they return the same
+gait).
 
 This module puts the solves together (``solve_top``: --top N, the lexicographic solve,
 the two phases, the tie search) and keeps what was measured. The parts: the model and

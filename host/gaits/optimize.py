@@ -1,12 +1,12 @@
 """``optimize()``: the best periodic gait for a task (paper Eqs. J_L, S_T, S_R and beyond).
 
 ``method="enumerate"`` scores every elementary circuit (K <= 10); ``"milp"`` solves
-exactly at any K (``host.gaits.milp``); ``"bnb"`` solves the plain task cost exactly
-by branch and bound in C (``host.gaits.bnb``, K <= 128); ``"auto"`` enumerates up to
-K = 8 and above it takes the branch and bound where it applies (no --risk or --max-std,
-its library built), else the MILP. All rank with the same tie-break:
-equal costs (within ``TIE_TOL``) go to fewer transitions, then to the canonical order
-(each circuit rotated to start at its smallest state index, compared lexicographically).
+exactly at any K (``host.gaits.milp``); ``"bnb"`` solves exactly by branch and bound
+in C (``host.gaits.bnb``, K <= 128); ``"auto"`` enumerates up to K = 8 and above it
+takes the branch and bound where it can (its library built, K <= 128), else the MILP.
+All rank with the same tie-break: equal costs (within ``TIE_TOL``) go to fewer
+transitions, then to the canonical order (each circuit rotated to start at its smallest
+state index, compared lexicographically).
 """
 
 from __future__ import annotations
@@ -61,7 +61,10 @@ def optimize(rewards: Rewards, task: str = "translate+x", top: int = 5, method: 
         gaits, productive, optimal, gap, stats = _by_enumeration(rewards, problem, top)
         cands = [g.indices for g in gaits]
     elif used == "bnb":
-        out = bnb.solve_top(problem, top, time_limit, progress)
+        solve = bnb.solve_top_risk if objective.risk else bnb.solve_top
+        out = solve(problem, top, time_limit, progress)
+        if out.infeasible and objective.max_std is not None:
+            raise _infeasible(problem)
         cands, productive, optimal, gap, stats = out.cycles, None, out.optimal, out.gap, \
             out.stats
         gaits = [_gait(rewards, problem, c) for c in cands]

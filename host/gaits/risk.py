@@ -41,7 +41,7 @@ from __future__ import annotations
 import heapq
 import math
 import time
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
@@ -50,6 +50,7 @@ from host.gaits.objective import Problem
 
 if TYPE_CHECKING:
     from host.gaits.model import Progress
+
 
 TOL = 1e-7
 MAX_SOLVES = 200
@@ -62,10 +63,14 @@ PRUNE = True  # off: no heuristic start, every interval solved in full (the benc
 
 
 def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
-                   progress: Progress):
+                   progress: Progress, backend: Backend | None = None):
+    """The n best circuits by cost - K·sqrt(V) (plus the ties of each, up to
+    TIES_MAX_K), best first. ``backend``: what solves an interval, the MILP
+    (``MILP``) unless another is given (the branch and bound, ``host.gaits.bnb``)."""
     from host.gaits.milp import MilpOutcome
     from host.gaits.model import true_value
 
+    backend = backend or MILP
     t0 = time.perf_counter()
     deadline = t0 + (time_limit if time_limit is not None else 1e9)
     found: list[tuple[int, ...]] = []
@@ -78,10 +83,10 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
         progress(f"mean - {problem.objective.risk:g}·std: gait {len(found) + 1} of {n}")
         if problem.objective.per_second or not search_ties:
             best = _best_rate if problem.objective.per_second else _best
-            cyc, ok, g, used = best(problem, found, deadline)
+            cyc, ok, g, used = best(problem, found, deadline, backend=backend)
             ties, complete = [], True
         else:
-            cyc, ties, ok, g, complete, used = _search(problem, found, deadline)
+            cyc, ties, ok, g, complete, used = _search(problem, found, deadline, backend=backend)
         solves += used
         if cyc is None:
             break
@@ -93,7 +98,7 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
         if problem.objective.per_second and search_ties:  # the rate's: a search apart
             progress(f"mean - {problem.objective.risk:g}·std per second: ties with gait "
                      f"{len(found)}")
-            ties, complete, used = _rate_ties(problem, found, deadline)
+            ties, complete, used = _rate_ties(problem, found, deadline, backend)
             solves += used
         found += ties
         proven += ties  # as good as the proven one (within TIE_TOL)
@@ -108,7 +113,8 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
     return MilpOutcome(found, optimal, gap if not optimal else 0.0, not found, stats)
 
 
-def _best_rate(problem: Problem, exclude: list, deadline: float):
+def _best_rate(problem: Problem, exclude: list, deadline: float,
+               backend: Backend | None = None):
     """--per-second with --risk: (cycle, proven, gap, solves) of max (cost - K·sqrt(V)) / D
     by Dinkelbach over ``_best``: lam starts at the best rate of the heuristic's circuits
     (``host.gaits.heuristic.best_ratio_circuits``, each scored with the risk), then
@@ -117,7 +123,7 @@ def _best_rate(problem: Problem, exclude: list, deadline: float):
     lam, best = _rate_start(problem, exclude, deadline)
     solves = 0
     for _ in range(60):
-        cyc, ok, _, used = _best(problem, exclude, deadline, lam)
+        cyc, ok, _, used = _best(problem, exclude, deadline, lam, backend)
         solves += used
         if cyc is None:
             return best, ok and best is not None, None, solves
@@ -166,16 +172,18 @@ def _vmax(problem: Problem) -> float:
     return vmax
 
 
-def _best(problem: Problem, exclude: list, deadline: float, lam: float = 0.0):
+def _best(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
+          backend: Backend | None = None):
     """(cycle, proven, gap, solves) of max cost - K·sqrt(V) - lam·D over circuits not
     excluded (lam: --per-second's Dinkelbach, ``_best_rate``)."""
-    best, _, proven, gap, _, solves = _search(problem, exclude, deadline, lam, collect=False)
+    best, _, proven, gap, _, solves = _search(problem, exclude, deadline, lam, collect=False,
+                                              backend=backend)
     return best, proven, gap, solves
 
 
 def _search(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
             collect: bool = True, tie_tol: float | None = None,
-            start: tuple[int, ...] | None = None):
+            start: tuple[int, ...] | None = None, backend: Backend | None = None):
     """The interval branch and bound: (best, ties, proven, gap, complete, solves).
 
     Without ``collect`` it looks only for a circuit that beats the best so far by more
@@ -186,8 +194,11 @@ def _search(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
     above the level; so an interval is done when nothing else there reaches the level.
     ``complete``: no other tie exists (False when MAX_TIES were collected: the search then
     goes on for a better circuit only, at the best's value plus TOL). ``start``: a known
-    circuit as the first best, instead of the heuristic's."""
+    circuit as the first best, instead of the heuristic's (which the backend may polish
+    first). ``backend``: what solves an interval (the MILP by default)."""
     from host.gaits.result import TIE_TOL, ties
+
+    backend = backend or MILP
 
     def tied(a: float, b: float) -> bool:
         return ties(a, b) if tie_tol is None else abs(a - b) <= tie_tol
@@ -198,9 +209,14 @@ def _search(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
         best, best_val = start, _value(problem, start, lam)
     elif PRUNE:
         best, best_val = _heuristic_start(problem, exclude, vmax, deadline, lam)
+        if best is not None:
+            best = backend.polish(problem, best, exclude, deadline, lam)
+            best_val = _value(problem, best, lam)
     else:
         best, best_val = None, -math.inf
     found_ties: list[tuple[int, ...]] = []
+    if best is None and _variance(problem, least_variance(problem.var)) > vmax + 1e-9:
+        return None, [], True, 0.0, True, 0  # no circuit within the cap
     if collect and best is not None:
         excl.append(best)
     solves = 0
@@ -217,13 +233,17 @@ def _search(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
         return best_val + TOL * max(1.0, abs(best_val))
 
     heap = [(-math.inf, 0.0, vmax)]  # (-upper bound, lo, hi)
+    v0 = _variance(problem, best) if best is not None else 0.0
+    if 1e-9 < v0 < vmax - 1e-9:  # the first chords end at the start's V (exact there)
+        heap = [(-math.inf, 0.0, v0), (-math.inf, v0, vmax)]
     while heap and solves < MAX_SOLVES:
         neg_ub, lo, hi = heapq.heappop(heap)
         if -neg_ub < level() or (not collecting() and -neg_ub <= level()):
             heapq.heappush(heap, (neg_ub, lo, hi))
             break
         cyc, ub, state = _solve_popped(problem, excl, heap, (neg_ub, lo, hi), deadline,
-                                       level() if collect else best_val, lam, strict=collect)
+                                       level() if collect else best_val, lam, strict=collect,
+                                       backend=backend)
         solves += state != "late"
         if state != "ok":
             break
@@ -275,13 +295,38 @@ def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: flo
     above its value. (None, -inf) otherwise."""
     from host.gaits.heuristic import best_circuit
 
-    if problem.k < 3:
-        return None, -math.inf
-    t = problem.task
-    hc, _, pool = best_circuit(problem.T, t.a, t.b,
-                               deadline=min(deadline, time.perf_counter() + 1.0))
-    ok = _allowed(problem, [hc, *pool], exclude, vmax)
+    cands = [least_variance(problem.var)]  # within any cap that some circuit meets
+    if problem.k >= 3:
+        t = problem.task
+        hc, _, pool = best_circuit(problem.T, t.a, t.b,
+                                   deadline=min(deadline, time.perf_counter() + 1.0))
+        cands = [hc, *pool, *cands]
+    ok = _allowed(problem, cands, exclude, vmax)
     return (ok[0], _value(problem, ok[0], lam)) if ok else (None, -math.inf)
+
+
+def least_variance(var: np.ndarray) -> tuple[int, ...]:
+    """The circuit of least V (canonical): Floyd-Warshall on the arcs' variances (>= 0)
+    with the diagonal left out, so d[i, i] ends as the least circuit through i. No
+    circuit within a --max-std cap exists when it is above the cap."""
+    from host.gaits.circuits import canonical
+
+    k = var.shape[0]
+    d = np.array(var, dtype=float)
+    np.fill_diagonal(d, np.inf)
+    nxt = np.tile(np.arange(k), (k, 1))  # nxt[i, j]: the first state after i towards j
+    for m in range(k):
+        via = d[:, m:m + 1] + d[m:m + 1, :]
+        better = via < d
+        d = np.where(better, via, d)
+        nxt = np.where(better, nxt[:, m:m + 1], nxt)
+    i = int(np.argmin(np.diag(d)))
+    path = [i]
+    j = int(nxt[i, i])
+    while j != i and len(path) < k:
+        path.append(j)
+        j = int(nxt[j, i])
+    return canonical(tuple(path))
 
 
 def _allowed(problem: Problem, cycles: list, exclude: list, vmax: float) -> list:
@@ -298,7 +343,8 @@ def _variance(problem: Problem, cyc: tuple[int, ...]) -> float:
 
 
 def _solve_popped(problem: Problem, exclude: list, heap: list, entry: tuple, deadline: float,
-                  best_val: float, lam: float = 0.0, strict: bool = False):
+                  best_val: float, lam: float = 0.0, strict: bool = False,
+                  backend: Backend | None = None):
     """``_solve_interval`` on an interval popped from the heap: (cycle or None, bound,
     state). State "late": the deadline had passed, no solve; "open": the time ran out
     inside the solve. Both put the interval back on the heap, still open; "ok" otherwise."""
@@ -306,7 +352,8 @@ def _solve_popped(problem: Problem, exclude: list, heap: list, entry: tuple, dea
     if time.perf_counter() > deadline:
         heapq.heappush(heap, entry)
         return None, math.inf, "late"
-    cyc, ub = _solve_interval(problem, exclude, lo, hi, deadline, best_val, lam, strict)
+    cyc, ub = (backend or MILP).interval(problem, exclude, lo, hi, deadline, best_val, lam,
+                                         strict)
     if cyc is None and ub > -math.inf:
         heapq.heappush(heap, entry)
         return None, ub, "open"
@@ -330,8 +377,7 @@ def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadl
     for c in exclude:
         m.no_good(c)
     r = problem.objective.risk
-    slope = (math.sqrt(hi) - math.sqrt(lo)) / (hi - lo) if hi > lo else 0.0
-    intercept = math.sqrt(lo) - slope * lo
+    slope, intercept = chord(lo, hi)
     c = m.objective(m.arc_value(lam) - r * slope * va)
     m.separate_lp(c, deadline)
     if (PRUNE or strict) and math.isfinite(best_val):
@@ -349,7 +395,46 @@ def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadl
     return cycles[0], bound
 
 
-def _rate_ties(problem: Problem, found: list, deadline: float):
+def chord(lo: float, hi: float) -> tuple[float, float]:
+    """(slope, intercept) of the chord of sqrt between V = lo and V = hi (below sqrt
+    there, equal at both ends)."""
+    slope = (math.sqrt(hi) - math.sqrt(lo)) / (hi - lo) if hi > lo else 0.0
+    return slope, math.sqrt(lo) - slope * lo
+
+
+class Backend(Protocol):
+    """What solves the interval search's subproblems."""
+
+    def interval(self, problem: Problem, exclude: list, lo: float, hi: float,
+                 deadline: float, best_val: float = -math.inf, lam: float = 0.0,
+                 strict: bool = False) -> tuple[tuple[int, ...] | None, float]:
+        """As ``_solve_interval``."""
+
+    def polish(self, problem: Problem, cyc: tuple[int, ...], exclude: list,
+               deadline: float, lam: float = 0.0) -> tuple[int, ...]:
+        """A circuit at least as good as cyc (cost - K·sqrt(V) - lam·D), allowed as
+        it is (not excluded, within the cap)."""
+
+
+class _Milp:
+    """The MILP backend: ``_solve_interval``; the heuristic's start as it is."""
+
+    @staticmethod
+    def interval(problem: Problem, exclude: list, lo: float, hi: float, deadline: float,
+                 best_val: float = -math.inf, lam: float = 0.0, strict: bool = False):
+        return _solve_interval(problem, exclude, lo, hi, deadline, best_val, lam, strict)
+
+    @staticmethod
+    def polish(problem: Problem, cyc: tuple[int, ...], exclude: list, deadline: float,
+               lam: float = 0.0) -> tuple[int, ...]:
+        return cyc
+
+
+MILP = _Milp()
+
+
+def _rate_ties(problem: Problem, found: list, deadline: float,
+               backend: Backend | None = None):
     """--per-second: the circuits not in ``found`` whose rate ties with the proven best
     rate's circuit ``found[-1]``: (ties, complete, solves). One ``_search`` at that
     rate lam, from that circuit: cost - K·sqrt(V) - lam·D is 0 there, and a rate within
@@ -364,6 +449,7 @@ def _rate_ties(problem: Problem, found: list, deadline: float):
     k = problem.k
     d_max = float(np.sort(problem.dur[~np.eye(k, dtype=bool)])[::-1][:k].sum())
     top, ties, _, _, complete, solves = _search(
-        problem, found[:-1], deadline, lam, True, TIE_TOL * max(1.0, abs(lam)) * d_max, best)
+        problem, found[:-1], deadline, lam, True, TIE_TOL * max(1.0, abs(lam)) * d_max, best,
+        backend)
     return [c for c in [top, *ties] if c is not None and canonical(c) != canonical(best)], \
         complete, solves

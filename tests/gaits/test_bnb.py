@@ -92,20 +92,22 @@ def test_custom_weights_and_real_costs_at_k16() -> None:
     assert _ranked(b) == _ranked(m)
 
 
-def test_auto_takes_it_above_k8_except_for_the_std() -> None:
+def test_auto_takes_it_above_k8_for_every_objective() -> None:
     r = random_rewards(4, 2, seed=0, with_std=True, with_durations=True)
     assert optimize(r, top=1).method == "bnb"
     assert optimize(r, top=1, per_second=True).method == "bnb"
-    assert optimize(r, top=1, risk=1.0).method == "milp"
-    assert optimize(r, top=1, max_std=50.0).method == "milp"
+    assert optimize(r, top=1, risk=1.0).method == "bnb"
+    assert optimize(r, top=1, max_std=50.0).method == "bnb"
     assert optimize(random_rewards(3, 2, seed=0), top=1).method == "enumerate"
 
 
 def test_refuses_what_it_does_not_solve() -> None:
     r = random_rewards(4, 2, seed=0, with_std=True)
-    with pytest.raises(UsageError, match="--method bnb cannot solve this.*--risk") as e:
-        optimize(r, top=1, method="bnb", risk=1.0)
-    assert "--method milp" in e.value.hint
+    with pytest.raises(UsageError, match="--method bnb cannot solve this.*K = 2 to 128"):
+        optimize(random_rewards(8, 2, seed=0), top=1, method="bnb")  # K = 256
+    with pytest.raises(UsageError, match="no gait has a cost std <= 0.1") as e:
+        optimize(r, top=1, method="bnb", max_std=0.1)
+    assert "--max-std" in e.value.hint
 
 
 def test_without_its_library_auto_falls_back_to_the_milp(monkeypatch) -> None:
@@ -164,6 +166,54 @@ def test_excluded_circuits_and_the_floor() -> None:
     assert [c for c, _ in got.pool] == ranked[3:5]
     floor = sv.cost(ranked[0]) + 1
     assert sv.search(floor=floor).pool == []  # nothing costs that much
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.sampled_from(["narrow", "wide", "one side"]))
+def test_the_side_constraint_against_brute_force(seed: int, kind: str) -> None:
+    """The best 3 circuits with lo <= V <= hi (V: the arcs' cost variances summed, as
+    --risk's intervals and --max-std use it), K = 8, against every circuit."""
+    r = random_rewards(3, 2, seed=seed, with_std=True)
+    p = build_problem(r, Objective(get_task("translate+x"), max_std=1e9))
+    sv = bnb.Solver(p, deadline=1e18)
+    vs = sorted(sv.variance(c) for c in _all_circuits(sv.k))
+    rng = np.random.default_rng(seed)
+    a, b = sorted(rng.choice(vs, 2))
+    lo, hi = {"narrow": (a, a + 1.0), "wide": (a, b), "one side": (-np.inf, b)}[kind]
+    want = sorted((c for c in _all_circuits(sv.k) if lo - 1e-9 <= sv.variance(c) <= hi + 1e-9),
+                  key=lambda c: (-sv.cost(c), len(c), c))[:3]
+    got = sv.search(cap=3, side=(lo - 1e-9, hi + 1e-9))
+    assert got.complete and [c for c, _ in got.pool] == want
+
+
+@settings(max_examples=30, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.integers(0, 10**6), st.sampled_from([1, 2, 3]))
+def test_least_variance_is_the_least(seed: int, m: int) -> None:
+    from host.gaits.risk import least_variance
+
+    r = random_rewards(m, 2, seed=seed, with_std=True, integer=False)
+    p = build_problem(r, Objective(get_task("translate+x"), risk=1.0))
+    sv = bnb.Solver(p, deadline=1e18)
+    c = least_variance(p.var)
+    assert c in _all_circuits(sv.k)
+    assert sv.variance(c) == pytest.approx(min(sv.variance(g) for g in _all_circuits(sv.k)))
+
+
+@pytest.mark.parametrize("per_second", [False, True])
+def test_a_cap_only_the_least_variant_gaits_meet(per_second: bool) -> None:
+    """--max-std just above the least std of any gait at K = 8: the heuristic's circuits
+    are all out, the search starts from the least-variance circuit, and agrees with the
+    enumeration."""
+    from host.gaits.risk import least_variance
+
+    r = random_rewards(3, 2, seed=5, with_std=True, with_durations=True)
+    p = build_problem(r, Objective(get_task("translate+x"), risk=1.0))
+    cap = float(np.sqrt(bnb.Solver(p, 1e18).variance(least_variance(p.var)))) * 1.05
+    kw = {"max_std": cap, "per_second": per_second, "top": 3}
+    e = optimize(r, "translate+x", method="enumerate", **kw)
+    b = optimize(r, "translate+x", method="bnb", **kw)
+    assert b.optimal and [g.states for g in b.ranked] == [g.states for g in e.ranked]
+    assert all(g.std <= cap for g in b.ranked)
 
 
 def test_bad_arguments_are_refused() -> None:

@@ -1,4 +1,5 @@
-"""--per-second, --risk, --max-std, SE(2) re-ranking and --top, on both solvers."""
+"""--per-second, --risk, --max-std, SE(2) re-ranking and --top, on every solver (the
+enumeration, the MILP and the branch and bound)."""
 
 from __future__ import annotations
 
@@ -46,7 +47,7 @@ def test_per_second_maximises_cost_per_cycle_time(method: str) -> None:
     assert res.best.duration_s is not None and res.optimal
 
 
-@pytest.mark.parametrize("method", ["enumerate", "milp"])
+@pytest.mark.parametrize("method", ["enumerate", "milp", "bnb"])
 def test_risk_and_max_std(method: str) -> None:
     r = random_rewards(2, 2, seed=7, with_std=True)
 
@@ -114,31 +115,36 @@ def test_pairwise_orders_match_an_independent_ranking() -> None:
     assert sorted(ref, reverse=True) == [g.cost for g in res.ranked]
 
 
+@pytest.mark.parametrize("method", ["milp", "bnb"])
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
-@given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([0.5, 1.5, 4.0]),
+@given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([0.0, 0.5, 1.5, 4.0]),
        st.sampled_from([None, 3.0, 6.0]))
-def test_risk_milp_agrees_with_enumeration(seed: int, m: int, risk: float,
+def test_risk_milp_agrees_with_enumeration(method: str, seed: int, m: int, risk: float,
                                            max_std: float | None) -> None:
     """mean - K·std by the sqrt's chords (each interval after the first solved only
-    above the best so far, one level with the arcs fixed that it cannot use): the
-    enumeration's top 3 values at K = 4 and 8, with and without a --max-std cap."""
+    above the best so far, one level with the arcs fixed that it cannot use; the branch
+    and bound's start polished by tangents): the enumeration's top 3 values at K = 4 and
+    8, with and without a --max-std cap (risk 0: the cap alone)."""
     r = random_rewards(m, 2, seed=seed, with_std=True)
     kw = {"risk": risk, "max_std": max_std, "top": 3}
     try:
         e = optimize(r, "translate+x", method="enumerate", **kw)
     except UsageError:  # the cap leaves no gait: the MILP must say so too
-        with pytest.raises(UsageError):
-            optimize(r, "translate+x", method="milp", **kw)
+        with pytest.raises(UsageError, match="no gait has a cost std"):
+            optimize(r, "translate+x", method=method, **kw)
         return
-    res = optimize(r, "translate+x", method="milp", **kw)
+    res = optimize(r, "translate+x", method=method, **kw)
     assert res.optimal
     assert [round(g.cost, 7) for g in res.ranked] == [round(g.cost, 7) for g in e.ranked]
+    if not risk:  # integral costs: the tie-break too
+        assert [g.states for g in res.ranked] == [g.states for g in e.ranked]
 
 
+@pytest.mark.parametrize("method", ["milp", "bnb"])
 @pytest.mark.parametrize("m, kw", [(2, {"risk": 1.0, "top": 3}), (3, {"risk": 1.0, "top": 2}),
                                    (3, {"risk": 0.5, "max_std": 1.6, "top": 2}),
                                    (2, {"risk": 1.0, "per_second": True, "top": 2})])
-def test_risk_ties_are_ranked_like_the_enumeration(m: int, kw: dict) -> None:
+def test_risk_ties_are_ranked_like_the_enumeration(m: int, kw: dict, method: str) -> None:
     """All means 0, every std 0.5: mean - K·std depends only on the length, so circuits
     of one length tie. The MILP collects the ties (in the interval search; --per-second in
     a search of its own) and ranks them like the enumeration: fewer transitions, then the
@@ -149,19 +155,21 @@ def test_risk_ties_are_ranked_like_the_enumeration(m: int, kw: dict) -> None:
                 std={a: 0.5 * off for a in ("Tx", "Ty", "Ttheta")},
                 n=np.full((k, k), 5) * off.astype(int), duration_s=np.ones((k, k)))
     e = optimize(r, "translate+x", method="enumerate", **kw)
-    res = optimize(r, "translate+x", method="milp", **kw)
+    res = optimize(r, "translate+x", method=method, **kw)
     assert res.optimal and res.stats["tie_break_proven"]
     assert [g.states for g in res.ranked] == [g.states for g in e.ranked]
     assert np.allclose([g.cost for g in res.ranked], [g.cost for g in e.ranked])
 
 
-def test_risk_time_limit_is_unproven_with_the_best_so_far() -> None:
+@pytest.mark.parametrize("method", ["milp", "bnb"])
+def test_risk_time_limit_is_unproven_with_the_best_so_far(method: str) -> None:
     """K = 32, --risk 1, stopped after 2 s: the intervals still open make it unproven (an
     interval whose solve ran out is not dropped as if it held nothing), and the answer is
     the best circuit so far (the heuristic's, at least). Above K = 16 exact ties are not
     searched, and the answer says so (tie_break_proven null, and a line of reasoning)."""
     r = random_rewards(5, 2, seed=0, with_std=True)
-    res = optimize(r, "translate+x", risk=1.0, top=1, method="milp", time_limit=2.0)
+    res = optimize(r, "translate+x", risk=1.0, top=1, method=method,
+                   time_limit=2.0 if method == "milp" else 0.5)
     assert not res.optimal
     assert len(res.best.states) >= 2
     assert res.gap is None or 0 < res.gap < 1
@@ -198,9 +206,11 @@ def test_per_second_ties_at_rate_zero_may_differ_in_length() -> None:
     assert res.ranked[1].states == ["01", "11", "10"]
 
 
+@pytest.mark.parametrize("method", ["milp", "bnb"])
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10**6), st.sampled_from([2, 3]))
-def test_per_second_with_max_std_agrees_with_enumeration(seed: int, m: int) -> None:
+def test_per_second_with_max_std_agrees_with_enumeration(method: str, seed: int,
+                                                         m: int) -> None:
     """The heuristic start must respect --max-std (a start above the cap would be an
     answer the cap forbids): the enumeration's top 2 with the cap at the median gait's
     std, so that about half the gaits are out."""
@@ -210,7 +220,7 @@ def test_per_second_with_max_std_agrees_with_enumeration(seed: int, m: int) -> N
                   for c in circuits(r.K).cycles if len(c) > 1)
     cap = stds[len(stds) // 2]
     e = optimize(r, "translate+x", per_second=True, max_std=cap, method="enumerate", top=2)
-    res = optimize(r, "translate+x", per_second=True, max_std=cap, method="milp", top=2)
+    res = optimize(r, "translate+x", per_second=True, max_std=cap, method=method, top=2)
     assert res.optimal
     assert [g.states for g in res.ranked] == [g.states for g in e.ranked]
 
@@ -229,18 +239,20 @@ def test_per_second_time_limit_reports_a_rate_gap() -> None:
     assert res.best.cost / (1 - res.gap) >= full.best.cost - 1e-9
 
 
+@pytest.mark.parametrize("method", ["milp", "bnb"])
 @pytest.mark.parametrize("m, seed, kw", [
     (2, 0, {"risk": 1.0}),
     (3, 1, {"risk": 1.0}),
     (3, 2, {"risk": 2.0, "max_std": 6.0}),
 ])
-def test_per_second_with_risk_agrees_with_enumeration(m: int, seed: int, kw: dict) -> None:
+def test_per_second_with_risk_agrees_with_enumeration(m: int, seed: int, kw: dict,
+                                                      method: str) -> None:
     """--per-second --risk on the MILP: Dinkelbach over the risk's interval search
     (max cost - K·sqrt(V) - rate·D). It used to compare rates with the intervals' bounds
     in cost units, and gave wrong, unproven answers (K = 8 seeds 0-2)."""
     r = random_rewards(m, 2, seed=seed, with_durations=True, with_std=True)
     e = optimize(r, "translate+x", per_second=True, method="enumerate", top=3, **kw)
-    res = optimize(r, "translate+x", per_second=True, method="milp", top=3, **kw)
+    res = optimize(r, "translate+x", per_second=True, method=method, top=3, **kw)
     assert res.optimal
     assert [g.states for g in res.ranked] == [g.states for g in e.ranked]
     assert np.allclose([g.cost for g in res.ranked], [g.cost for g in e.ranked])

@@ -16,6 +16,10 @@
 #define TARGET_BELOW 0.5
 #define CLOCK_EVERY 64 /* nodes between two looks at the clock */
 #define BNB_MAX_EXCLUDE BNB_EXCLUDE_MAX
+/* The relaxed rows, each  sum_ij w_r(i, j) x_ij <= rhs_r  with a multiplier mu_r >= 0:
+ * the length (w = 1, rhs = max_len), the side constraint's upper and lower sides
+ * (w = side and rhs = side_hi; w = -side and rhs = -side_lo). */
+enum { ROW_LEN, ROW_HI, ROW_LO, NROWS };
 
 typedef struct {
     double *u, *v; /* row and column potentials, 1-indexed (e-maxx's Hungarian) */
@@ -24,24 +28,27 @@ typedef struct {
 
 typedef struct {
     Ap ap;
-    double lam[BNB_MAX_AXES], mu, f; /* multipliers of the best bound found, and it */
+    double lam[BNB_MAX_AXES], mu[NROWS], f; /* multipliers of the best bound, and it */
     int32_t *fi, *fj;                /* free arcs of the branching cycle */
     int m, q;                        /* children (arcs, or 2 for a state); started */
     int sb;                          /* the state branched on (required, banned), -1 */
 } Frame;
 
 typedef struct {
-    int k, axes, max_len, use_mu, flags, stop;
-    const double *T;
+    int k, axes, max_len, flags, stop;
+    int use_row[NROWS];
+    double rhs[NROWS];
+    const double *T, *side; /* side: k*k weights of the side constraint, or NULL */
+    double side_lo, side_hi;
     double a[BNB_MAX_AXES], b[BNB_MAX_AXES];
     double floor, margin, tol;
-    double mu_max; /* above it every arc costs more than a cycle could gain */
+    double mu_max[NROWS]; /* above them every arc costs more than a cycle could gain */
     uint8_t *forb; /* k*k counters: arc excluded (by the region or the branching) */
     uint8_t banned[BNB_MAX_K], required[BNB_MAX_K];
     int32_t rowf[BNB_MAX_K], colf[BNB_MAX_K]; /* forced successor / predecessor, -1 */
     int n_forced, n_required;
     double *W; /* k*k weights at wlam, wmu; wshift = their maximum (costs wshift - W) */
-    double wlam[BNB_MAX_AXES], wmu, wshift;
+    double wlam[BNB_MAX_AXES], wmu[NROWS], wshift;
     int w_valid;
     /* the pool, best first */
     int32_t *pool, *plen;
@@ -78,14 +85,24 @@ static int allowed(const Ctx *c, int i, int j)
     return c->colf[j] < 0 || c->colf[j] == i;
 }
 
-static void set_weights(Ctx *c, const double *lam, double mu)
+/* arc e's weight in row r */
+static double row_w(const Ctx *c, int r, int e)
 {
-    if (c->w_valid && c->wmu == mu && memcmp(c->wlam, lam, sizeof c->wlam) == 0)
+    return r == ROW_LEN ? 1.0 : r == ROW_HI ? c->side[e] : -c->side[e];
+}
+
+static void set_weights(Ctx *c, const double *lam, const double *mu)
+{
+    if (c->w_valid && memcmp(c->wmu, mu, sizeof c->wmu) == 0 &&
+        memcmp(c->wlam, lam, sizeof c->wlam) == 0)
         return;
     const int k = c->k, kk = k * k;
     double hi = 0.0;
     for (int e = 0; e < kk; e++) {
-        double w = -mu;
+        double w = 0.0;
+        for (int r = 0; r < NROWS; r++)
+            if (c->use_row[r])
+                w -= mu[r] * row_w(c, r, e);
         for (int L = 0; L < c->axes; L++)
             w += (c->a[L] + lam[L]) * c->T[L * kk + e];
         c->W[e] = w;
@@ -95,7 +112,7 @@ static void set_weights(Ctx *c, const double *lam, double mu)
     for (int i = 0; i < k; i++)
         c->W[i * k + i] = 0.0;
     memcpy(c->wlam, lam, sizeof c->wlam);
-    c->wmu = mu;
+    memcpy(c->wmu, mu, sizeof c->wmu);
     c->wshift = hi;
     c->w_valid = 1;
 }
@@ -190,6 +207,20 @@ static double circuit_cost(const Ctx *c, const int32_t *cyc, int len)
         cost += c->a[L] * s - c->b[L] * fabs(s);
     }
     return cost;
+}
+
+/* Within the side constraint (and the length cap)? */
+static int side_ok(const Ctx *c, const int32_t *cyc, int len)
+{
+    if (len > c->max_len)
+        return 0;
+    if (!c->side)
+        return 1;
+    double s = 0.0;
+    for (int t = 0; t < len; t++)
+        s += c->side[cyc[t] * c->k + cyc[(t + 1) % len]];
+    const double eps = 1e-12 * fmax(1.0, fabs(s));
+    return s <= c->side_hi + eps && s >= c->side_lo - eps;
 }
 
 /* canonical rotation of cyc into out */
@@ -313,7 +344,7 @@ static int scan(Ctx *c, const Ap *ap, int32_t *fi, int32_t *fj, int *closed)
             v = succ[v];
         }
         const int free_arcs = len - forced;
-        if (forced == c->n_forced && req == c->n_required && len <= c->max_len)
+        if (forced == c->n_forced && req == c->n_required && side_ok(c, cyc, len))
             offer(c, cyc, len);
         if (free_arcs == 0) {
             *closed = 1;
@@ -332,24 +363,31 @@ static int scan(Ctx *c, const Ap *ap, int32_t *fi, int32_t *fj, int *closed)
     return best_m;
 }
 
-static double bound_of(const Ctx *c, const Ap *ap, double *g, int *len)
+/* The bound of an assignment at the current weights; g gets its axis sums, gr the
+ * slack rhs_r - (its row activity) of each relaxed row in use (0 otherwise). */
+static double bound_of(const Ctx *c, const Ap *ap, double *g, double *gr)
 {
     const int k = c->k, kk = k * k;
     double f = 0.0;
-    int n = 0;
     for (int L = 0; L < c->axes; L++)
         g[L] = 0.0;
+    for (int r = 0; r < NROWS; r++)
+        gr[r] = c->use_row[r] ? c->rhs[r] : 0.0;
     for (int j = 1; j <= k; j++) {
         const int i = ap->p[j] - 1, e = i * k + (j - 1);
         if (i == j - 1)
             continue;
         f += c->W[e];
-        n++;
         for (int L = 0; L < c->axes; L++)
             g[L] += c->T[L * kk + e];
+        for (int r = 0; r < NROWS; r++)
+            if (c->use_row[r])
+                gr[r] -= row_w(c, r, e);
     }
-    *len = n;
-    return f + c->wmu * c->max_len;
+    for (int r = 0; r < NROWS; r++)
+        if (c->use_row[r])
+            f += c->wmu[r] * c->rhs[r];
+    return f;
 }
 
 static void ap_copy(const Ctx *c, Ap *dst, const Ap *src)
@@ -364,22 +402,24 @@ static void ap_copy(const Ctx *c, Ap *dst, const Ap *src)
  * F keeps the best. Returns 1 when the node is pruned (or closed, or empty). */
 static int lower(Ctx *c, Frame *F, Ap *work)
 {
-    double g[BNB_MAX_AXES];
+    double g[BNB_MAX_AXES], gr[NROWS];
     int32_t fi[BNB_MAX_K], fj[BNB_MAX_K];
-    int len, closed;
+    int closed;
     set_weights(c, F->lam, F->mu);
-    F->f = bound_of(c, &F->ap, g, &len);
+    F->f = bound_of(c, &F->ap, g, gr);
     (void)scan(c, &F->ap, fi, fj, &closed);
     if (closed || F->f < threshold(c)) {
         c->stats[BNB_STAT_PRUNED_FIRST]++;
         return 1;
     }
-    double lam[BNB_MAX_AXES], mu = F->mu, f = F->f;
+    double lam[BNB_MAX_AXES], mu[NROWS], f = F->f;
     memcpy(lam, F->lam, sizeof lam);
+    memcpy(mu, F->mu, sizeof mu);
     int stall = 0;
     for (int it = 0; it < SUBGRAD_ITERS && stall < SUBGRAD_STALL && !c->stop; it++) {
-        const double gm = c->use_mu ? (double)(c->max_len - len) : 0.0;
-        double gg = gm * gm;
+        double gg = 0.0;
+        for (int r = 0; r < NROWS; r++)
+            gg += gr[r] * gr[r];
         for (int L = 0; L < c->axes; L++)
             if (c->b[L] > 0)
                 gg += g[L] * g[L];
@@ -392,17 +432,18 @@ static int lower(Ctx *c, Frame *F, Ap *work)
         for (int L = 0; L < c->axes; L++)
             if (c->b[L] > 0)
                 lam[L] = fmin(c->b[L], fmax(-c->b[L], lam[L] - step * g[L]));
-        if (c->use_mu)
-            mu = fmin(c->mu_max, fmax(0.0, mu - step * gm));
+        for (int r = 0; r < NROWS; r++)
+            if (c->use_row[r])
+                mu[r] = fmin(c->mu_max[r], fmax(0.0, mu[r] - step * gr[r]));
         set_weights(c, lam, mu);
         if (!solve_full(c, work))
             return 1; /* no assignment at all: the region is empty */
-        f = bound_of(c, work, g, &len);
+        f = bound_of(c, work, g, gr);
         (void)scan(c, work, fi, fj, &closed);
         if (f < F->f) {
             F->f = f;
             memcpy(F->lam, lam, sizeof lam);
-            F->mu = mu;
+            memcpy(F->mu, mu, sizeof mu);
             ap_copy(c, &F->ap, work);
             stall = 0;
         } else {
@@ -486,7 +527,7 @@ static int in_region(const Ctx *c, const int32_t *cyc, int len)
 {
     uint8_t on[BNB_MAX_K];
     memset(on, 0, (size_t)c->k);
-    if (len > c->max_len)
+    if (!side_ok(c, cyc, len))
         return 0;
     for (int t = 0; t < len; t++) {
         const int i = cyc[t], j = cyc[(t + 1) % len];
@@ -538,7 +579,7 @@ static int setup(Ctx *c, const double *a, const double *b, const uint8_t *region
                  int n_exclude, int32_t *pool, int32_t *pool_len, int pool_n)
 {
     const int k = c->k;
-    c->mu_max = 1.0;
+    double mu_max = 1.0;
     for (int L = 0; L < c->axes; L++) {
         if (!(b[L] >= 0.0) || !isfinite(a[L]) || !isfinite(b[L]))
             return BNB_EBADARG;
@@ -550,8 +591,20 @@ static int setup(Ctx *c, const double *a, const double *b, const uint8_t *region
                 return BNB_EBADARG;
             hi = fmax(hi, fabs(c->T[L * k * k + e]));
         }
-        c->mu_max += 2.0 * (fabs(a[L]) + b[L]) * hi;
+        mu_max += 2.0 * (fabs(a[L]) + b[L]) * hi;
     }
+    /* the side's multipliers: as large, per unit of the smallest nonzero side weight */
+    double wmin = INFINITY;
+    for (int i = 0; c->side && i < k; i++)
+        for (int j = 0; j < k; j++) {
+            const double w = fabs(c->side[i * k + j]);
+            if (!isfinite(c->side[i * k + j]))
+                return BNB_EBADARG;
+            if (i != j && w > 0.0)
+                wmin = fmin(wmin, w);
+        }
+    c->mu_max[ROW_LEN] = mu_max;
+    c->mu_max[ROW_HI] = c->mu_max[ROW_LO] = isfinite(wmin) ? mu_max / wmin : 0.0;
     for (int i = 0; i < k; i++)
         c->rowf[i] = c->colf[i] = -1;
     for (int i = 0; i < k; i++) {
@@ -601,6 +654,7 @@ static int setup(Ctx *c, const double *a, const double *b, const uint8_t *region
 
 int bnb_search(int k, int axes, const double *T, const double *a, const double *b,
                const uint8_t *region, const int32_t *forced, int max_len,
+               const double *side, double side_lo, double side_hi,
                const int32_t *exclude, const int32_t *exclude_len, int n_exclude,
                int32_t *pool, int32_t *pool_len, double *pool_cost, int pool_cap,
                int32_t *pool_n, double floor, double margin, double tol, int flags,
@@ -609,7 +663,8 @@ int bnb_search(int k, int axes, const double *T, const double *a, const double *
     if (k < 2 || k > BNB_MAX_K)
         return BNB_EBADK;
     if (axes < 1 || axes > BNB_MAX_AXES || max_len < 2 || max_len > k || !(tol >= 0) ||
-        pool_cap < 1 || *pool_n < 0 || *pool_n > pool_cap || isnan(floor) || isnan(margin))
+        pool_cap < 1 || *pool_n < 0 || *pool_n > pool_cap || isnan(floor) || isnan(margin) ||
+        (side && (isnan(side_lo) || isnan(side_hi) || side_lo > side_hi)))
         return BNB_EBADARG;
     const size_t kk = (size_t)k * (size_t)k;
     Ctx *c = calloc(1, sizeof *c);
@@ -635,7 +690,15 @@ int bnb_search(int k, int axes, const double *T, const double *a, const double *
     c->margin = margin;
     c->tol = tol;
     c->max_len = max_len;
-    c->use_mu = max_len < k;
+    c->side = side;
+    c->side_lo = side_lo;
+    c->side_hi = side_hi;
+    c->use_row[ROW_LEN] = max_len < k;
+    c->rhs[ROW_LEN] = (double)max_len;
+    c->use_row[ROW_HI] = side && isfinite(side_hi);
+    c->rhs[ROW_HI] = side_hi;
+    c->use_row[ROW_LO] = side && isfinite(side_lo);
+    c->rhs[ROW_LO] = -side_lo;
     c->flags = flags;
     c->pool = pl;
     c->plen = pll;
@@ -655,7 +718,7 @@ int bnb_search(int k, int axes, const double *T, const double *a, const double *
     int limited = 0;
     Frame *R = &fr[0];
     memset(R->lam, 0, sizeof R->lam);
-    R->mu = 0.0;
+    memset(R->mu, 0, sizeof R->mu);
     R->m = 0;
     R->q = 0;
     R->sb = -1;
@@ -707,7 +770,7 @@ int bnb_search(int k, int axes, const double *T, const double *a, const double *
         Frame *C = &fr[depth + 1];
         ap_copy(c, &C->ap, &F->ap);
         memcpy(C->lam, F->lam, sizeof C->lam);
-        C->mu = F->mu;
+        memcpy(C->mu, F->mu, sizeof C->mu);
         C->m = 0;
         C->q = 0;
         C->sb = -1;

@@ -3,15 +3,17 @@
  *
  * The problem: the best elementary circuits c of the complete digraph on k states by
  * cost(c) = a.J - b.|J| (J_L = the sum of T_L over c's arcs, b >= 0), within a region
- * (arcs forbidden or forced, states banned or required, at most max_len arcs, some
- * circuits excluded).
+ * (arcs forbidden or forced, states banned or required, at most max_len arcs, a side
+ * constraint side_lo <= sum of side(i, j) over c's arcs <= side_hi, some circuits
+ * excluded).
  *
  * Bound: -b_L |J_L| <= lam_L J_L for every |lam_L| <= b_L, and a circuit with the
  * other states left out (self-loops of weight 0) is one assignment of the k rows to
  * the k columns. So for any such lam, and mu >= 0 on the length,
  *     max over assignments of  sum_ij [ (a + lam).T_ij - mu ] x_ij  +  mu max_len
- * bounds the cost of every circuit of the region. Each node lowers it by subgradient
- * steps on (lam, mu); a child starts from its parent's assignment and duals, and
+ * bounds the cost of every circuit of the region; the side constraint's two sides
+ * enter the same way, each with its multiplier >= 0. Each node lowers it by
+ * subgradient steps on (lam, mu); a child starts from its parent's assignment and duals, and
  * needs one shortest augmenting path (the arc it excludes was in that assignment).
  *
  * Branching (Carpaneto and Toth's subtour partition): a cycle S of the node's cover
@@ -35,7 +37,7 @@
 
 #define BNB_MAX_K 128
 #define BNB_MAX_AXES 4 /* x, y, theta, and --per-second's cycle time (a = -rate, b = 0) */
-#define BNB_VERSION 1
+#define BNB_VERSION 2
 #define BNB_EXCLUDE_MAX 512 /* circuits kept out of the pool, at most */
 
 enum {
@@ -67,6 +69,8 @@ int bnb_version(void);
  * region: k*k bytes; off the diagonal 1 = arc forbidden; on the diagonal 0 free,
  *   1 = state banned, 2 = state required.
  * forced: k entries, forced[i] = j forces the arc i -> j, -1 none.
+ * side: NULL (none) or k*k finite weights (the diagonal unused); side_lo <= side_hi,
+ *   either may be infinite (that side is then free).
  * exclude / exclude_len / n_exclude: circuits (back to back, any rotation) that never
  *   enter the pool.
  * pool (pool_cap rows of k states) / pool_len / pool_cost / *pool_n: in, circuits of
@@ -77,6 +81,7 @@ int bnb_version(void);
  */
 int bnb_search(int k, int axes, const double *T, const double *a, const double *b,
                const uint8_t *region, const int32_t *forced, int max_len,
+               const double *side, double side_lo, double side_hi,
                const int32_t *exclude, const int32_t *exclude_len, int n_exclude,
                int32_t *pool, int32_t *pool_len, double *pool_cost, int pool_cap,
                int32_t *pool_n, double floor, double margin, double tol, int flags,

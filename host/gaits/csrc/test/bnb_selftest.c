@@ -1,6 +1,7 @@
 /* bnb_selftest.c - the branch and bound under AddressSanitizer + UBSan (make test-c):
  * random instances from K = 2 to 7 against a brute force over every circuit (the pool's
- * circuits, costs and order, ties included), the same with a region, a search at
+ * circuits, costs and order, ties included), the same with a region and with a side
+ * constraint (random weights, both sides or one), a search at
  * K = BNB_MAX_K, a node limit, and bad arguments refused. The agreement with the
  * enumeration and the MILP through Python is tests/gaits/test_bnb.py's. */
 #include "bnb.h"
@@ -37,6 +38,8 @@ static uint8_t region[BNB_MAX_K * BNB_MAX_K];
 static int32_t forced[BNB_MAX_K];
 static int32_t pool[CAP * BNB_MAX_K], plen[CAP];
 static double pcost[CAP];
+static double side[BNB_MAX_K * BNB_MAX_K], side_lo, side_hi;
+static const double *side_p; /* side, or NULL: no side constraint */
 static const double A[3] = {1, 0, 0}, B[3] = {0, 1, 1};
 
 typedef struct {
@@ -91,6 +94,7 @@ static int before(const Circ *x, const Circ *y)
 static int in_region(int k, const Circ *x, int max_len)
 {
     uint8_t on[KB] = {0};
+    double sum = 0.0;
     if (x->n > max_len)
         return 0;
     for (int t = 0; t < x->n; t++) {
@@ -98,7 +102,10 @@ static int in_region(int k, const Circ *x, int max_len)
         if (region[i * k + j] || (forced[i] >= 0 && forced[i] != j))
             return 0;
         on[i] = 1;
+        sum += side[i * k + j];
     }
+    if (side_p && (sum < side_lo || sum > side_hi))
+        return 0;
     for (int i = 0; i < k; i++) {
         if ((region[i * k + i] == 1 && on[i]) || (region[i * k + i] == 2 && !on[i]))
             return 0;
@@ -108,7 +115,7 @@ static int in_region(int k, const Circ *x, int max_len)
     return 1;
 }
 
-static void one(int k, int with_region, int ties)
+static void one(int k, int with_region, int ties, int with_side)
 {
     const int span = ties ? 2 : 10; /* small values: many ties */
     for (int e = 0; e < 3 * k * k; e++)
@@ -125,6 +132,18 @@ static void one(int k, int with_region, int ties)
         const int i = rnd(k), j = (i + 1 + rnd(k - 1)) % k;
         region[i * k + j] = 1;                   /* an arc forbidden */
         max_len = 2 + rnd(k - 1);
+    }
+    side_p = NULL;
+    if (with_side) { /* weights 0-9 in quarters; one side or both */
+        side_p = side;
+        for (int e = 0; e < k * k; e++)
+            side[e] = 0.25 * rnd(37);
+        const int which = rnd(3);
+        side_lo = which == 1 ? -INFINITY : 0.5 * rnd(2 * 3 * k);
+        side_hi = which == 2 ? INFINITY : side_lo + 0.5 * rnd(2 * 4 * k) +
+                                          (which == 1 ? 0.5 * rnd(2 * 2 * k) : 0.0);
+        if (which == 1)
+            side_hi = 0.5 * rnd(2 * 5 * k);
     }
     int32_t path[KB];
     n_all = 0;
@@ -151,11 +170,12 @@ static void one(int k, int with_region, int ties)
     int32_t n = 0;
     double bound;
     int64_t stats[BNB_NSTATS];
-    const int rc = bnb_search(k, 3, T, A, B, region, forced, max_len, NULL, NULL, 0, pool,
-                              plen, pcost, CAP, &n, -INFINITY, -1e-6, 1e-9, 0, -1.0, 0,
-                              &bound, stats);
+    const int rc = bnb_search(k, 3, T, A, B, region, forced, max_len, side_p, side_lo,
+                              side_hi, NULL, NULL, 0, pool, plen, pcost, CAP, &n, -INFINITY,
+                              -1e-6, 1e-9, 0, -1.0, 0, &bound, stats);
     CHECK(rc == BNB_DONE, "k %d: rc %d", k, rc);
-    CHECK(n == n_want, "k %d region %d: %d circuits, want %d", k, with_region, n, n_want);
+    CHECK(n == n_want, "k %d region %d side %d: %d circuits, want %d", k, with_region,
+          with_side, n, n_want);
     for (int q = 0; q < n && q < n_want; q++) {
         CHECK(plen[q] == want[q].n &&
                   memcmp(pool + q * k, want[q].c, sizeof(int32_t) * (size_t)plen[q]) == 0,
@@ -176,9 +196,9 @@ static void large(void)
     int32_t n = 0;
     double bound;
     int64_t stats[BNB_NSTATS];
-    const int rc = bnb_search(k, 3, T, A, B, region, forced, k, NULL, NULL, 0, pool, plen,
-                              pcost, 1, &n, -INFINITY, 1 - 1e-6, 1e-9, 0, -1.0, 200, &bound,
-                              stats);
+    const int rc = bnb_search(k, 3, T, A, B, region, forced, k, NULL, 0.0, 0.0, NULL, NULL, 0,
+                              pool, plen, pcost, 1, &n, -INFINITY, 1 - 1e-6, 1e-9, 0, -1.0,
+                              200, &bound, stats);
     CHECK(rc == BNB_LIMIT && n == 1 && stats[BNB_STAT_NODES] == 200,
           "K = %d, 200 nodes: rc %d, %d circuits, %lld nodes", k, rc, n,
           (long long)stats[BNB_STAT_NODES]);
@@ -195,9 +215,11 @@ static void bad(void)
     memset(region, 0, sizeof region);
     for (int i = 0; i < k; i++)
         forced[i] = -1;
-#define CALL(kk, ml, cap, nn)                                                              \
-    (n = (nn), bnb_search((kk), 3, T, A, B, region, forced, (ml), NULL, NULL, 0, pool, plen, \
-                          pcost, (cap), &n, -INFINITY, 0.0, 1e-9, 0, -1.0, 0, &bound, NULL))
+#define CALLS(kk, ml, cap, nn, sp, lo, hi)                                                 \
+    (n = (nn), bnb_search((kk), 3, T, A, B, region, forced, (ml), (sp), (lo), (hi), NULL,   \
+                          NULL, 0, pool, plen, pcost, (cap), &n, -INFINITY, 0.0, 1e-9, 0,   \
+                          -1.0, 0, &bound, NULL))
+#define CALL(kk, ml, cap, nn) CALLS(kk, ml, cap, nn, NULL, 0.0, 0.0)
     CHECK(CALL(1, 2, 1, 0) == BNB_EBADK, "k = 1 accepted");
     CHECK(CALL(BNB_MAX_K + 1, 2, 1, 0) == BNB_EBADK, "k above the maximum accepted");
     CHECK(CALL(k, 1, 1, 0) == BNB_EBADARG, "max_len 1 accepted");
@@ -217,14 +239,30 @@ static void bad(void)
     forced[0] = 1;
     forced[2] = 1;
     CHECK(CALL(k, k, 1, 0) == BNB_EBADARG, "two arcs forced into one state accepted");
+    forced[0] = forced[2] = -1;
+    for (int e = 0; e < k * k; e++)
+        side[e] = 1.0;
+    CHECK(CALLS(k, k, 1, 0, side, 3.0, 2.0) == BNB_EBADARG, "side_lo > side_hi accepted");
+    CHECK(CALLS(k, k, 1, 0, side, NAN, 2.0) == BNB_EBADARG, "a NaN side bound accepted");
+    side[5] = INFINITY;
+    CHECK(CALLS(k, k, 1, 0, side, 0.0, 2.0) == BNB_EBADARG, "an infinite side weight accepted");
+    side[5] = 1.0;
+    pool[0] = 0;
+    pool[1] = 1;
+    plen[0] = 2;
+    CHECK(CALLS(k, k, 1, 1, side, 3.0, 4.0) == BNB_EREGION,
+          "a starting circuit outside the side constraint accepted");
+    CHECK(CALLS(k, k, 1, 1, side, 2.0, 2.0) == BNB_DONE && n == 1,
+          "a side constraint met with equality refused");
+#undef CALLS
 #undef CALL
 }
 
 int main(void)
 {
-    for (int rep = 0; rep < 40; rep++)
+    for (int rep = 0; rep < 60; rep++)
         for (int k = 2; k <= KB; k++)
-            one(k, rep % 2, rep % 4 >= 2);
+            one(k, rep % 2, rep % 4 >= 2, rep >= 30);
     large();
     bad();
     CHECK(bnb_version() == BNB_VERSION, "version");
@@ -233,6 +271,6 @@ int main(void)
         return 1;
     }
     printf("bnb_selftest: ok (%d random instances against brute force, K = %d limit, "
-           "bad arguments)\n", 40 * (KB - 1), BNB_MAX_K);
+           "bad arguments)\n", 60 * (KB - 1), BNB_MAX_K);
     return 0;
 }
