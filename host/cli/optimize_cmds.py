@@ -26,7 +26,8 @@ W < 0 penalised |residual|, --weights=-x=1,... desired motion along -x.
 methods: above K = 8, auto runs the branch and bound (bnb, in C) for every objective;
 the MILP (HiGHS) solves them all too. Random K = 32 rewards: the best gait in 0.3-1.3 s
 and five in 2-4 s with bnb; 3-9 s and 50-120 s with the MILP, where each runner-up
-proves again that no other circuit beats it. --risk 1: RISK_FIGURES.
+proves again that no other circuit beats it. --risk 1 at K = 32: 1-9 s with bnb,
+11-52 s with the MILP; --max-std: 3-7 s and 6-11 s.
 --time-limit stops either; the answer then says which places are proven, and the gap.
 
 On a terminal, a status line on stderr shows what the search is doing (the best cost,
@@ -50,7 +51,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                    "optimal, gap and tie_break_proven (false when more circuits tie at the "
                    "proven cost than the MILP's tie search collects, or when --time-limit "
                    "ran out after the cost was proven; null where ties were not searched: "
-                   "the cost not proven (optimal false), or --risk above K = 16), "
+                   "the cost not proven (optimal false), or --risk on the MILP above K = 16), "
                    "proven_places (how many ranked gaits, from the first, are proven: all "
                    "of them when optimal; fewer when --time-limit ran out on a runner-up) and "
                    "confidence: the best gait's cost posterior from the file's std and n "

@@ -39,6 +39,12 @@ by ``make host-native``); this module asks it the questions that make up an answ
    becomes the best circuit's, until nothing beats 0 (random [-10, 10] with durations:
    1-2 searches; K = 16 0.5 s, K = 32 1.2 s, against 1.5-2.5 s and 22 s for the MILP's
    Dinkelbach, the same gaits).
+4. **--max-std and --risk** need a side constraint, lo <= V <= hi on the summed cost
+   variance: the C search relaxes it into the bound with one multiplier per side (like
+   the length's), and offers only circuits within it. --max-std is that cap on every
+   search above, the tie-break's included. --risk is ``host.gaits.risk``'s interval
+   search over V, each interval one search (``Solver.interval``), its start polished by
+   tangent steps (``Solver.polish``).
 
 Measured (random [-10, 10], translate+x; the bench prints it next to the MILP): the
 tie-break probes took 0.01-0.4 s at K = 32 and 0.3-18 s at K = 64; one search that
@@ -181,6 +187,9 @@ class Solver:
         ms = problem.objective.max_std
         self.cap = None if ms is None else ms * ms + 1e-9
         self.risk = problem.objective.risk
+        # --risk's ties are searched at every K: at K = 32 (seeds 0-3) that took no
+        # longer (0.65-7.2 s either way), where the MILP's doubled (risk.TIES_MAX_K)
+        self.ties_max_k = MAX_K
         self.deadline = deadline
         self.searches = 0
         self.totals = dict.fromkeys(STATS, 0)

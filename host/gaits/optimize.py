@@ -247,9 +247,9 @@ def _reasoning(res: OptimizeResult, k: int, cands: list, ranked: list[Gait]) -> 
         lines.append("The cost is proven optimal, but the time limit ran out in the tie-break: "
                      "among the gaits of that cost, the canonical order is not proven.")
     elif res.stats.get("tie_break_proven", True) is None:
-        lines.append("With --risk above K = 16 exact ties are not searched (learned stds "
-                     "hardly ever tie): the canonical order among gaits of exactly this "
-                     "value is not proven.")
+        lines.append("With --risk on the MILP above K = 16 exact ties are not searched "
+                     "(learned stds hardly ever tie): the canonical order among gaits of "
+                     "exactly this value is not proven.")
     elif res.stats.get("tie_break_proven") is False:
         n = res.stats.get("ties_found", "many")
         lines.append(f"At least {n} circuits tie at that cost: the cost is proven, the "

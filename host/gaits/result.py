@@ -92,7 +92,7 @@ class OptimizeResult:
             # false when more circuits tie at the proven cost than the MILP's tie search
             # collects, or the time limit came after the cost was proven: the cost is
             # proven, the canonical order among the gaits of that cost not; null when
-            # ties were not searched (optimal false, or --risk above K = 16)
+            # ties were not searched (optimal false, or --risk on the MILP above K = 16)
             "tie_break_proven": None if proven is None else bool(proven),
             # a time limit with --top N: the first places are still proven
             "proven_places": self.proven_places,

@@ -1,4 +1,4 @@
-"""``--risk K`` at MILP scale: maximise cost(J) - K·sqrt(V) exactly.
+"""``--risk K`` at any scale: maximise cost(J) - K·sqrt(V) exactly.
 
 V = sum of per-arc cost variances is linear in the arcs, but sqrt is not. On an
 interval lo <= V <= hi the chord of sqrt lies below it, so maximising
@@ -16,6 +16,18 @@ answer is then unproven). Random [-10, 10] with std, --risk 1, K = 32 seeds 0/1:
 116/126 s -> 82/34 s with the levels, 64/14 s with the heuristic start as well; K = 16
 seeds 0-2: 5.1/3.0/2.6 -> 3.2/2.1/1.8 s (levels alone).
 
+Two backends solve the intervals: the MILP (``_solve_interval``, the interval as a
+constraint row) and the branch and bound (``host.gaits.bnb.Solver.interval``: the
+interval as the C search's side constraint, relaxed into its assignment bound with one
+multiplier per side, the chord's slope on V as a fourth axis). The branch and bound
+also polishes the heuristic's start by tangents before the first interval (-sqrt(V) >=
+-(V / 2t + t / 2), equal at t = sqrt(V): at K = 32 one step reached the optimum, so the
+intervals only had to prove it), and searches ties at every K. The first two intervals
+end at the start's V, where the chord is exact (K = 32 seed 0 on the branch and bound:
+the one interval [0, V_max] took 12 s of 19 s from the plain heuristic's start; 8.9 s
+in all with the polish and the split). Where no heuristic circuit is within --max-std,
+the start is the circuit of least V (``least_variance``); above the cap, no circuit is.
+
 With --per-second as well, Dinkelbach runs over this search (``_best_rate``): each step
 maximises cost - K·sqrt(V) - rate·D, starting at the best rate among the rate heuristic's
 circuits. (Before, the rates were compared with the intervals' bounds in cost units:
@@ -31,8 +43,9 @@ for another one that good, with no tolerance of their own. On random [-10, 10] w
 in all against 12.3-12.6 s (two runs each). With --per-second the rate's ties are a
 search of their own after the best rate (``_rate_ties``). More than MAX_TIES ties, or the
 time running out, leaves their order unproven (``tie_break_proven`` false). Above
-TIES_MAX_K they are not searched (``tie_break_proven`` None): the proof that nothing
-else comes that close doubled the time at K = 32. Degenerate rewards tie (means all 0,
+TIES_MAX_K they are not searched on the MILP (``tie_break_proven`` None): the proof that
+nothing else comes that close doubled the time at K = 32 (on the branch and bound it
+took no longer). Degenerate rewards tie (means all 0,
 equal stds); learned ones hardly ever.
 """
 
@@ -59,7 +72,6 @@ MAX_TIES = 32  # ties collected per rank before the order is left unproven
 # within TIE_TOL of the best doubled the time (K = 32 seed 1: 16.0 -> 32.1 s, the same
 # 3 interval solves), so ties are not searched there (tie_break_proven: None)
 TIES_MAX_K = 16
-PRUNE = True  # off: no heuristic start, every interval solved in full (the bench's baseline)
 
 
 def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
@@ -76,7 +88,7 @@ def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
     found: list[tuple[int, ...]] = []
     proven: list[tuple[int, ...]] = []  # those proven the best left (and their ties)
     optimal, gap, solves = True, 0.0, 0
-    search_ties = problem.k <= TIES_MAX_K
+    search_ties = problem.k <= backend.ties_max_k
     order_proven: bool | None = True if search_ties else None
     order_limit = False
     while len(found) < n:
@@ -207,13 +219,11 @@ def _search(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
     excl = list(exclude)
     if start is not None:
         best, best_val = start, _value(problem, start, lam)
-    elif PRUNE:
+    else:
         best, best_val = _heuristic_start(problem, exclude, vmax, deadline, lam)
         if best is not None:
             best = backend.polish(problem, best, exclude, deadline, lam)
             best_val = _value(problem, best, lam)
-    else:
-        best, best_val = None, -math.inf
     found_ties: list[tuple[int, ...]] = []
     if best is None and _variance(problem, least_variance(problem.var)) > vmax + 1e-9:
         return None, [], True, 0.0, True, 0  # no circuit within the cap
@@ -380,7 +390,7 @@ def _solve_interval(problem: Problem, exclude: list, lo: float, hi: float, deadl
     slope, intercept = chord(lo, hi)
     c = m.objective(m.arc_value(lam) - r * slope * va)
     m.separate_lp(c, deadline)
-    if (PRUNE or strict) and math.isfinite(best_val):
+    if math.isfinite(best_val):
         floor = best_val + (0.0 if strict else TOL * max(1.0, abs(best_val))) + r * intercept
         res, cycles = floor_solve(m, c, deadline, floor)
     else:
@@ -405,6 +415,8 @@ def chord(lo: float, hi: float) -> tuple[float, float]:
 class Backend(Protocol):
     """What solves the interval search's subproblems."""
 
+    ties_max_k: int  # ties are searched up to this K
+
     def interval(self, problem: Problem, exclude: list, lo: float, hi: float,
                  deadline: float, best_val: float = -math.inf, lam: float = 0.0,
                  strict: bool = False) -> tuple[tuple[int, ...] | None, float]:
@@ -418,6 +430,8 @@ class Backend(Protocol):
 
 class _Milp:
     """The MILP backend: ``_solve_interval``; the heuristic's start as it is."""
+
+    ties_max_k = TIES_MAX_K
 
     @staticmethod
     def interval(problem: Problem, exclude: list, lo: float, hi: float, deadline: float,

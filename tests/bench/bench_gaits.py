@@ -9,7 +9,7 @@
 * --top 5 at K = 32 and 64, branch and bound against the MILP;
 * real-valued rewards like learned means (the M-limb generator) at K = 32 and 64: the
   branch and bound, the MILP with and without the non-integral levels;
-* --risk (the MILP only) and --per-second (both).
+* --risk and --max-std, --per-second: the branch and bound next to the MILP.
 
 Adaptive learning is in bench_adaptive.py.
 """
@@ -247,27 +247,32 @@ def _real_rows() -> list[tuple[str, str, str]]:
 
 
 def _risk_rows() -> list[tuple[str, str, str]]:
-    """--risk 1 (mean - std) at K = 32 with the heuristic start and the interval levels
-    (host.gaits.risk) against every interval solved in full, both in this run."""
-    from host.gaits import risk
-
+    """--risk 1 (mean - std) at K = 16 and 32 and --max-std 15 at K = 32: the branch and
+    bound (what auto runs) next to the MILP, both in this run, on the same instances;
+    they must return the same value. --risk 1 at K = 64 on the branch and bound alone."""
     rows = []
-    for seed in (0, 1):
-        r = random_rewards(5, 2, seed=seed, with_std=True)
-        t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
-                                             risk=1.0, time_limit=300))
-        risk.PRUNE = False
-        try:
-            tp, plain = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
-                                                    risk=1.0, time_limit=300))
-        finally:
-            risk.PRUNE = True
-        same = abs(plain.best.cost - res.best.cost) <= 1e-7 * max(1.0, abs(res.best.cost))
-        assert same or not (res.optimal and plain.optimal)
-        state = "proven optimal" if res.optimal else f"gap {res.gap}"
-        rows.append((f"MILP K=32 seed {seed} random [-10,10] --risk 1 (mean - std)",
-                     f"{t:.2f} s, {state}, value {res.best.cost:.6g}",
-                     f"every interval solved in full: {tp:.2f} s (x{tp / t:.1f})"))
+    cases = [(4, 0, {"risk": 1.0}), (4, 1, {"risk": 1.0}), (5, 0, {"risk": 1.0}),
+             (5, 1, {"risk": 1.0}), (5, 0, {"max_std": 15.0}), (5, 1, {"max_std": 15.0})]
+    for m, seed, kw in cases:
+        r = random_rewards(m, 2, seed=seed, with_std=True)
+        tb, b = _timed(lambda r=r, kw=kw: optimize(r, "translate+x", top=1, method="bnb",
+                                                   time_limit=300, **kw))
+        tm, ml = _timed(lambda r=r, kw=kw: optimize(r, "translate+x", top=1, method="milp",
+                                                    time_limit=300, **kw))
+        same = abs(b.best.cost - ml.best.cost) <= 1e-7 * max(1.0, abs(b.best.cost))
+        assert same or not (b.optimal and ml.optimal), (m, seed, kw)
+        opt = " ".join(f"--{k.replace('_', '-')} {v:g}" for k, v in kw.items())
+        rows.append((f"K={2 ** m} seed {seed} random [-10,10] {opt}, bnb",
+                     f"{tb:.2f} s, {'proven optimal' if b.optimal else 'not proven'}, "
+                     f"value {b.best.cost:.6g} (std {b.best.std:.3g})",
+                     f"MILP: {tm:.2f} s{'' if ml.optimal else ' (not proven)'} "
+                     f"(x{tm / tb:.1f}), {'the same value' if same else 'ANOTHER VALUE'}"))
+    r = random_rewards(6, 2, seed=0, with_std=True)
+    tb, b = _timed(lambda: optimize(r, "translate+x", top=1, method="bnb", risk=1.0,
+                                    time_limit=300))
+    rows.append(("K=64 seed 0 random [-10,10] --risk 1, bnb",
+                 f"{tb:.2f} s, {'proven optimal' if b.optimal else 'not proven'}, value "
+                 f"{b.best.cost:.6g}", "the MILP: not run (K = 32 already takes it 10-60 s)"))
     return rows
 
 

@@ -165,8 +165,9 @@ def test_risk_ties_are_ranked_like_the_enumeration(m: int, kw: dict, method: str
 def test_risk_time_limit_is_unproven_with_the_best_so_far(method: str) -> None:
     """K = 32, --risk 1, stopped after 2 s: the intervals still open make it unproven (an
     interval whose solve ran out is not dropped as if it held nothing), and the answer is
-    the best circuit so far (the heuristic's, at least). Above K = 16 exact ties are not
-    searched, and the answer says so (tie_break_proven null, and a line of reasoning)."""
+    the best circuit so far (the heuristic's, at least). On the MILP above K = 16 exact
+    ties are not searched, and the answer says so (tie_break_proven null, and a line of
+    reasoning); the branch and bound searches them."""
     r = random_rewards(5, 2, seed=0, with_std=True)
     res = optimize(r, "translate+x", risk=1.0, top=1, method=method,
                    time_limit=2.0 if method == "milp" else 0.5)
@@ -174,7 +175,13 @@ def test_risk_time_limit_is_unproven_with_the_best_so_far(method: str) -> None:
     assert len(res.best.states) >= 2
     assert res.gap is None or 0 < res.gap < 1
     assert res.to_json()["tie_break_proven"] is None
-    assert any("ties are not searched" in line for line in res.reasoning)
+    if method == "milp":
+        assert any("ties are not searched" in line for line in res.reasoning)
+    else:  # the branch and bound searches them at any K: proven, given the time
+        full = optimize(r, "translate+x", risk=1.0, top=1, method=method)
+        assert full.optimal and full.to_json()["tie_break_proven"] is True
+        assert full.best.cost >= res.best.cost - 1e-9
+        assert not any("ties are not searched" in line for line in full.reasoning)
 
 
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
