@@ -85,24 +85,20 @@ static int allowed(const Ctx *c, int i, int j)
     return c->colf[j] < 0 || c->colf[j] == i;
 }
 
-/* arc e's weight in row r */
-static double row_w(const Ctx *c, int r, int e)
-{
-    return r == ROW_LEN ? 1.0 : r == ROW_HI ? c->side[e] : -c->side[e];
-}
-
 static void set_weights(Ctx *c, const double *lam, const double *mu)
 {
     if (c->w_valid && memcmp(c->wmu, mu, sizeof c->wmu) == 0 &&
         memcmp(c->wlam, lam, sizeof c->wlam) == 0)
         return;
     const int k = c->k, kk = k * k;
+    /* the rows' share of an arc's weight: -mu_len - (mu_hi - mu_lo) side(e) */
+    const double per_arc = c->use_row[ROW_LEN] ? -mu[ROW_LEN] : 0.0;
+    const double per_side = (c->use_row[ROW_HI] ? -mu[ROW_HI] : 0.0) +
+                            (c->use_row[ROW_LO] ? mu[ROW_LO] : 0.0);
+    const int sided = c->side && per_side != 0.0;
     double hi = 0.0;
     for (int e = 0; e < kk; e++) {
-        double w = 0.0;
-        for (int r = 0; r < NROWS; r++)
-            if (c->use_row[r])
-                w -= mu[r] * row_w(c, r, e);
+        double w = sided ? per_arc + per_side * c->side[e] : per_arc;
         for (int L = 0; L < c->axes; L++)
             w += (c->a[L] + lam[L]) * c->T[L * kk + e];
         c->W[e] = w;
@@ -371,22 +367,25 @@ static double bound_of(const Ctx *c, const Ap *ap, double *g, double *gr)
     double f = 0.0;
     for (int L = 0; L < c->axes; L++)
         g[L] = 0.0;
-    for (int r = 0; r < NROWS; r++)
-        gr[r] = c->use_row[r] ? c->rhs[r] : 0.0;
+    int n = 0;
+    double side = 0.0;
     for (int j = 1; j <= k; j++) {
         const int i = ap->p[j] - 1, e = i * k + (j - 1);
         if (i == j - 1)
             continue;
         f += c->W[e];
+        n++;
         for (int L = 0; L < c->axes; L++)
             g[L] += c->T[L * kk + e];
-        for (int r = 0; r < NROWS; r++)
-            if (c->use_row[r])
-                gr[r] -= row_w(c, r, e);
+        if (c->side)
+            side += c->side[e];
     }
-    for (int r = 0; r < NROWS; r++)
+    const double act[NROWS] = {(double)n, side, -side}; /* each row's activity */
+    for (int r = 0; r < NROWS; r++) {
+        gr[r] = c->use_row[r] ? c->rhs[r] - act[r] : 0.0;
         if (c->use_row[r])
             f += c->wmu[r] * c->rhs[r];
+    }
     return f;
 }
 
