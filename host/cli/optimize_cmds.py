@@ -60,7 +60,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--method", default="auto", choices=METHODS,
                    help="auto (enumerate up to K = 8; above, the branch and bound), "
                         "enumerate (K <= 10), bnb (branch and bound on assignment bounds, "
-                        "in C, K <= 128), milp (HiGHS, any objective)")
+                        "in C, K <= 128, --top <= 256), milp (HiGHS, any objective)")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="time limit of the exact search (bnb or milp) in seconds; "
                         "reports the gap when reached")

@@ -76,6 +76,9 @@ from host.gaits.result import TIE_TOL
 LIB_PATH = Path(__file__).resolve().parents[2] / "build" / "host" / "libmanduca_bnb.so"
 MAX_K = 128  # BNB_MAX_K
 EXCLUDE_MAX = 512  # BNB_EXCLUDE_MAX
+# --top at most: the places before (and --risk's ties, up to risk.MAX_TIES each) are
+# excluded circuits in the searches after them
+TOP_MAX = 256
 VERSION = 2  # BNB_VERSION
 STATS = ("nodes", "assignments", "augmentations", "pruned_first", "max_depth")
 ERRORS = {-1: "k outside [2, 128]", -2: "an argument out of range", -3: "out of memory",
@@ -115,10 +118,12 @@ def library() -> ctypes.CDLL | None:
     return lib
 
 
-def why_not(problem: Problem) -> str | None:
-    """None when the branch and bound solves this problem, else why not."""
+def why_not(problem: Problem, top: int = 1) -> str | None:
+    """None when the branch and bound solves this problem (``top`` gaits), else why not."""
     if not 2 <= problem.k <= MAX_K:
         return f"it handles K = 2 to {MAX_K} states"
+    if top > TOP_MAX:
+        return f"it ranks at most --top {TOP_MAX} gaits"
     if library() is None:
         return f"{LIB_PATH.name} is not loaded (`make host-native` builds it)"
     return None

@@ -56,7 +56,7 @@ def optimize(rewards: Rewards, task: str = "translate+x", top: int = 5, method: 
                          f"this robot has K = {k} ({circuit_count(k):.3g} circuits)",
                          "use --method milp or auto, which solve exactly at any K")
     use_enum = method == "enumerate" or (method == "auto" and k <= AUTO_ENUMERATE_MAX_K)
-    used = "enumerate" if use_enum else _exact_method(method, problem)
+    used = "enumerate" if use_enum else _exact_method(method, problem, top)
     if use_enum:
         gaits, productive, optimal, gap, stats = _by_enumeration(rewards, problem, top)
         cands = [g.indices for g in gaits]
@@ -117,11 +117,11 @@ def _check_args(top: int, method: str, time_limit: float | None) -> None:
                          "e.g. --time-limit 30")
 
 
-def _exact_method(method: str, problem: Problem) -> str:
+def _exact_method(method: str, problem: Problem, top: int) -> str:
     """"bnb" or "milp" for --method bnb, milp or auto above the enumeration."""
     if method == "milp":
         return "milp"
-    why = bnb.why_not(problem)
+    why = bnb.why_not(problem, top)
     if method == "bnb" and why is not None:
         raise UsageError(f"--method bnb cannot solve this: {why}",
                          "use --method milp (or auto, which picks it)")

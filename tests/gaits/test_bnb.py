@@ -105,6 +105,9 @@ def test_refuses_what_it_does_not_solve() -> None:
     r = random_rewards(4, 2, seed=0, with_std=True)
     with pytest.raises(UsageError, match="--method bnb cannot solve this.*K = 2 to 128"):
         optimize(random_rewards(8, 2, seed=0), top=1, method="bnb")  # K = 256
+    with pytest.raises(UsageError, match="at most --top 256") as e:
+        optimize(r, top=257, method="bnb")
+    assert "--method milp" in e.value.hint
     with pytest.raises(UsageError, match="no gait has a cost std <= 0.1") as e:
         optimize(r, top=1, method="bnb", max_std=0.1)
     assert "--max-std" in e.value.hint
