@@ -64,7 +64,6 @@ from host.gaits.objective import Problem
 if TYPE_CHECKING:
     from host.gaits.model import Progress
 
-
 TOL = 1e-7
 MAX_SOLVES = 200
 MAX_TIES = 32  # ties collected per rank before the order is left unproven
@@ -76,8 +75,8 @@ TIES_MAX_K = 16
 
 def solve_top_risk(problem: Problem, n: int, time_limit: float | None,
                    progress: Progress, backend: Backend | None = None):
-    """The n best circuits by cost - K·sqrt(V) (plus the ties of each, up to
-    TIES_MAX_K), best first. ``backend``: what solves an interval, the MILP
+    """The n best circuits by cost - K·sqrt(V) (plus the ties of each, up to the
+    backend's ties_max_k), best first. ``backend``: what solves an interval, the MILP
     (``MILP``) unless another is given (the branch and bound, ``host.gaits.bnb``)."""
     from host.gaits.milp import MilpOutcome
     from host.gaits.model import true_value
@@ -220,13 +219,14 @@ def _search(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
     if start is not None:
         best, best_val = start, _value(problem, start, lam)
     else:
-        best, best_val = _heuristic_start(problem, exclude, vmax, deadline, lam)
+        least = least_variance(problem.var)
+        best, best_val = _heuristic_start(problem, exclude, vmax, deadline, lam, least)
         if best is not None:
             best = backend.polish(problem, best, exclude, deadline, lam)
             best_val = _value(problem, best, lam)
+        elif _variance(problem, least) > vmax + 1e-9:
+            return None, [], True, 0.0, True, 0  # no circuit within the cap
     found_ties: list[tuple[int, ...]] = []
-    if best is None and _variance(problem, least_variance(problem.var)) > vmax + 1e-9:
-        return None, [], True, 0.0, True, 0  # no circuit within the cap
     if collect and best is not None:
         excl.append(best)
     solves = 0
@@ -299,13 +299,13 @@ def _search(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
 
 
 def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: float,
-                     lam: float = 0.0):
-    """A heuristic circuit (the plain cost's) as the first best, when it is allowed (not
-    excluded, variance within the cap), so that even the first interval is solved only
-    above its value. (None, -inf) otherwise."""
+                     lam: float, least: tuple[int, ...]):
+    """A heuristic circuit (the plain cost's, else ``least``, the circuit of least V) as
+    the first best, when it is allowed (not excluded, variance within the cap), so that
+    even the first interval is solved only above its value. (None, -inf) otherwise."""
     from host.gaits.heuristic import best_circuit
 
-    cands = [least_variance(problem.var)]  # within any cap that some circuit meets
+    cands = [least]  # the circuit of least V: within any cap that some circuit meets
     if problem.k >= 3:
         t = problem.task
         hc, _, pool = best_circuit(problem.T, t.a, t.b,

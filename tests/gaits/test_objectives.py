@@ -119,7 +119,7 @@ def test_pairwise_orders_match_an_independent_ranking() -> None:
 @settings(max_examples=6, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(st.integers(0, 10**6), st.sampled_from([2, 3]), st.sampled_from([0.0, 0.5, 1.5, 4.0]),
        st.sampled_from([None, 3.0, 6.0]))
-def test_risk_milp_agrees_with_enumeration(method: str, seed: int, m: int, risk: float,
+def test_risk_agrees_with_enumeration(method: str, seed: int, m: int, risk: float,
                                            max_std: float | None) -> None:
     """mean - K·std by the sqrt's chords (each interval after the first solved only
     above the best so far, one level with the arcs fixed that it cannot use; the branch
