@@ -50,6 +50,10 @@ typedef struct {
     double *W; /* k*k weights at wlam, wmu; wshift = their maximum (costs wshift - W) */
     double wlam[BNB_MAX_AXES], wmu[NROWS], wshift;
     int w_valid;
+    /* k*k: pen is 0 on the allowed arcs and INFINITY on the others (kept by touch() as
+     * the region changes), A = (wshift - W) + pen the assignment costs (kept by
+     * set_weights() and touch()), so the shortest paths' inner loop has no test */
+    double *A, *pen;
     /* the pool, best first */
     int32_t *pool, *plen;
     double *pcost;
@@ -60,7 +64,6 @@ typedef struct {
     /* Dijkstra scratch */
     double minv[BNB_MAX_K + 1];
     int32_t way[BNB_MAX_K + 1];
-    uint8_t used[BNB_MAX_K + 1];
     int64_t stats[BNB_NSTATS];
     struct timespec t0;
 } Ctx;
@@ -95,22 +98,50 @@ static void set_weights(Ctx *c, const double *lam, const double *mu)
     const double per_arc = c->use_row[ROW_LEN] ? -mu[ROW_LEN] : 0.0;
     const double per_side = (c->use_row[ROW_HI] ? -mu[ROW_HI] : 0.0) +
                             (c->use_row[ROW_LO] ? mu[ROW_LO] : 0.0);
-    const int sided = c->side && per_side != 0.0;
-    double hi = 0.0;
+    _Static_assert(BNB_MAX_AXES == 4, "set_weights sums four axes");
+    /* one pass for up to four axes (the missing ones add 0 * T_0, which changes nothing),
+     * the sums in the order of the axes */
+    double cf[BNB_MAX_AXES] = {0.0};
+    const double *TL[BNB_MAX_AXES];
+    for (int L = 0; L < BNB_MAX_AXES; L++) {
+        cf[L] = L < c->axes ? c->a[L] + lam[L] : 0.0;
+        TL[L] = c->T + (L < c->axes ? (size_t)L * (size_t)kk : 0);
+    }
+    const double *sd = c->side && per_side != 0.0 ? c->side : c->T; /* T: times 0 */
+    const double ps = c->side && per_side != 0.0 ? per_side : 0.0;
+    double *restrict W = c->W, hi = 0.0;
     for (int e = 0; e < kk; e++) {
-        double w = sided ? per_arc + per_side * c->side[e] : per_arc;
-        for (int L = 0; L < c->axes; L++)
-            w += (c->a[L] + lam[L]) * c->T[L * kk + e];
-        c->W[e] = w;
-        if (w > hi)
-            hi = w;
+        const double w = (per_arc + ps * sd[e]) + cf[0] * TL[0][e] + cf[1] * TL[1][e] +
+                         cf[2] * TL[2][e] + cf[3] * TL[3][e];
+        W[e] = w;
+        hi = w > hi ? w : hi;
     }
     for (int i = 0; i < k; i++)
         c->W[i * k + i] = 0.0;
+    for (int e = 0; e < kk; e++)
+        c->A[e] = (hi - c->W[e]) + c->pen[e];
     memcpy(c->wlam, lam, sizeof c->wlam);
     memcpy(c->wmu, mu, sizeof c->wmu);
     c->wshift = hi;
     c->w_valid = 1;
+}
+
+static void touch_arc(Ctx *c, int e, int allow)
+{
+    c->pen[e] = allow ? 0.0 : INFINITY;
+    if (c->w_valid)
+        c->A[e] = (c->wshift - c->W[e]) + c->pen[e];
+}
+
+/* The region changed in row i and column j (a forced or excluded arc i -> j, or a state
+ * i = j visited or left out): their arcs' pen and A again. */
+static void touch(Ctx *c, int i, int j)
+{
+    const int k = c->k;
+    for (int t = 0; t < k; t++) {
+        touch_arc(c, i * k + t, allowed(c, i, t));
+        touch_arc(c, t * k + j, allowed(c, t, j));
+    }
 }
 
 /* One shortest augmenting path for row `row` (1-indexed) on the allowed arcs, costs
@@ -118,44 +149,46 @@ static void set_weights(Ctx *c, const double *lam, const double *mu)
 static int augment(Ctx *c, Ap *ap, int row)
 {
     const int n = c->k;
-    for (int j = 0; j <= n; j++) {
+    /* the columns not yet reached, in increasing order (the first least one is taken, as
+     * in e-maxx's scan of all columns), and those reached (0: the root) */
+    int32_t todo[BNB_MAX_K], done[BNB_MAX_K + 1];
+    int nt = n, nd = 0;
+    for (int j = 1; j <= n; j++) {
+        todo[j - 1] = j;
         c->minv[j] = INFINITY;
-        c->used[j] = 0;
         c->way[j] = 0;
     }
     ap->p[0] = row;
     int j0 = 0;
-    for (int guard = 0; guard <= n; guard++) { /* each round marks a new column */
-        c->used[j0] = 1;
+    for (int guard = 0; guard <= n; guard++) { /* each round reaches a new column */
+        done[nd++] = j0;
         const int i0 = ap->p[j0];
         double delta = INFINITY;
-        int j1 = -1;
-        const double *wrow = c->W + (size_t)(i0 - 1) * (size_t)n;
-        for (int j = 1; j <= n; j++) {
-            if (c->used[j])
-                continue;
-            if (allowed(c, i0 - 1, j - 1)) {
-                const double cur = (c->wshift - wrow[j - 1]) - ap->u[i0] - ap->v[j];
-                if (cur < c->minv[j]) {
-                    c->minv[j] = cur;
-                    c->way[j] = j0;
-                }
+        int at = -1;
+        const double *arow = c->A + (size_t)(i0 - 1) * (size_t)n, ui = ap->u[i0];
+        for (int t = 0; t < nt; t++) {
+            const int j = todo[t];
+            const double cur = arow[j - 1] - ui - ap->v[j]; /* INFINITY: not allowed */
+            if (cur < c->minv[j]) {
+                c->minv[j] = cur;
+                c->way[j] = j0;
             }
             if (c->minv[j] < delta) {
                 delta = c->minv[j];
-                j1 = j;
+                at = t;
             }
         }
-        if (j1 < 0 || delta == INFINITY)
+        if (at < 0 || delta == INFINITY)
             return 0;
-        for (int j = 0; j <= n; j++) {
-            if (c->used[j]) {
-                ap->u[ap->p[j]] += delta;
-                ap->v[j] -= delta;
-            } else {
-                c->minv[j] -= delta;
-            }
+        const int j1 = todo[at];
+        for (int t = 0; t < nd; t++) {
+            ap->u[ap->p[done[t]]] += delta;
+            ap->v[done[t]] -= delta;
         }
+        for (int t = 0; t < nt; t++)
+            c->minv[todo[t]] -= delta;
+        memmove(todo + at, todo + at + 1, sizeof(int32_t) * (size_t)(nt - at - 1));
+        nt--;
         j0 = j1;
         if (ap->p[j0] == 0)
             break;
@@ -182,6 +215,54 @@ static int solve_full(Ctx *c, Ap *ap)
     c->stats[BNB_STAT_APS]++;
     for (int i = 1; i <= n; i++)
         if (!augment(c, ap, i))
+            return 0;
+    return 1;
+}
+
+/* The assignment in ap, solved at other weights, solved again at the current ones (the
+ * first step of Jonker and Volgenant's reduction): each row's potential becomes its least
+ * reduced cost, so that every arc's is >= 0; a row keeps its entry when that is still
+ * tight, takes its least column when it lost its entry and that column is free, and is
+ * otherwise assigned again by one shortest path. A subgradient step moves the weights a
+ * little, so most rows keep their entry. Returns 0 when no assignment exists. */
+static int resolve(Ctx *c, Ap *ap)
+{
+    const int n = c->k;
+    int32_t rows[BNB_MAX_K], col[BNB_MAX_K + 1], least[BNB_MAX_K];
+    int m = 0;
+    c->stats[BNB_STAT_APS]++;
+    for (int j = 1; j <= n; j++)
+        col[ap->p[j]] = j; /* p is a full assignment: col is its inverse */
+    for (int i = 1; i <= n; i++) {
+        const double *arow = c->A + (size_t)(i - 1) * (size_t)n;
+        double lo = INFINITY;
+        int at = 0;
+        for (int j = 1; j <= n; j++) {
+            const double r = arow[j - 1] - ap->v[j];
+            if (r < lo) {
+                lo = r;
+                at = j;
+            }
+        }
+        if (lo == INFINITY)
+            return 0;
+        ap->u[i] = lo;
+        const int j = col[i]; /* kept when it is the least, as computed (INFINITY: not allowed) */
+        if (arow[j - 1] - ap->v[j] != lo) {
+            ap->p[j] = 0;
+            least[m] = at;
+            rows[m++] = i;
+        }
+    }
+    int left = 0;
+    for (int t = 0; t < m; t++) {
+        if (ap->p[least[t]] == 0)
+            ap->p[least[t]] = rows[t]; /* tight (u = its reduced cost) and free */
+        else
+            rows[left++] = rows[t];
+    }
+    for (int t = 0; t < left; t++)
+        if (!augment(c, ap, rows[t]))
             return 0;
     return 1;
 }
@@ -246,6 +327,7 @@ static void force(Ctx *c, int i, int j, int on)
     c->rowf[i] = on ? j : -1;
     c->colf[j] = on ? i : -1;
     c->n_forced += on ? 1 : -1;
+    touch(c, i, j);
 }
 
 static double tie_abs(const Ctx *c, double x) { return c->tol * fmax(1.0, fabs(x)); }
@@ -415,6 +497,7 @@ static int lower(Ctx *c, Frame *F, Ap *work)
     memcpy(lam, F->lam, sizeof lam);
     memcpy(mu, F->mu, sizeof mu);
     int stall = 0;
+    ap_copy(c, work, &F->ap); /* each step starts from the last one's assignment */
     for (int it = 0; it < SUBGRAD_ITERS && stall < SUBGRAD_STALL && !c->stop; it++) {
         double gg = 0.0;
         for (int r = 0; r < NROWS; r++)
@@ -435,7 +518,7 @@ static int lower(Ctx *c, Frame *F, Ap *work)
             if (c->use_row[r])
                 mu[r] = fmin(c->mu_max[r], fmax(0.0, mu[r] - step * gr[r]));
         set_weights(c, lam, mu);
-        if (!solve_full(c, work))
+        if (!resolve(c, work))
             return 1; /* no assignment at all: the region is empty */
         f = bound_of(c, work, g, gr);
         (void)scan(c, work, fi, fj, &closed);
@@ -506,6 +589,7 @@ static void mark_state(Ctx *c, int s, int child, int on)
     } else {
         c->banned[s] = (uint8_t)on;
     }
+    touch(c, s, s);
 }
 
 static int valid_cycle(int k, const int32_t *cyc, int len)
@@ -624,6 +708,9 @@ static int setup(Ctx *c, const double *a, const double *b, const uint8_t *region
             return BNB_EBADARG;
         force(c, i, j, 1);
     }
+    for (int i = 0; i < k; i++)
+        for (int j = 0; j < k; j++)
+            c->pen[i * k + j] = allowed(c, i, j) ? 0.0 : INFINITY;
     if (n_exclude < 0 || n_exclude > BNB_MAX_EXCLUDE)
         return BNB_EBADARG;
     size_t off = 0;
@@ -668,7 +755,8 @@ int bnb_search(int k, int axes, const double *T, const double *a, const double *
     const size_t kk = (size_t)k * (size_t)k;
     Ctx *c = calloc(1, sizeof *c);
     uint8_t *forb = calloc(kk, 1);
-    double *W = malloc(kk * sizeof(double));
+    double *W = malloc(kk * sizeof(double)), *A = malloc(kk * sizeof(double));
+    double *pen = malloc(kk * sizeof(double));
     /* the pool is built in a copy, so that a failed call leaves the caller's as it was */
     int32_t *pl = malloc((size_t)pool_cap * (size_t)k * sizeof(int32_t));
     int32_t *pll = malloc((size_t)pool_cap * sizeof(int32_t));
@@ -678,13 +766,15 @@ int bnb_search(int k, int axes, const double *T, const double *a, const double *
     int32_t *iblk = NULL;
     size_t cap = 0;
     int rc = BNB_ENOMEM;
-    if (!c || !forb || !W || !pl || !pll || !pc)
+    if (!c || !forb || !W || !A || !pen || !pl || !pll || !pc)
         goto out;
     c->k = k;
     c->axes = axes;
     c->T = T;
     c->forb = forb;
     c->W = W;
+    c->A = A;
+    c->pen = pen;
     c->floor = floor;
     c->margin = margin;
     c->tol = tol;
@@ -742,6 +832,7 @@ int bnb_search(int k, int axes, const double *T, const double *a, const double *
         } else { /* child q is done: f_q allowed again, f_{q-1} no longer forced */
             const int q = F->m - F->q;
             forb[F->fi[q] * k + F->fj[q]]--;
+            touch(c, F->fi[q], F->fj[q]);
             if (q > 0)
                 force(c, F->fi[q - 1], F->fj[q - 1], 0);
         }
@@ -764,6 +855,7 @@ int bnb_search(int k, int axes, const double *T, const double *a, const double *
         } else {
             const int q = F->m - 1 - F->q;
             forb[F->fi[q] * k + F->fj[q]]++;
+            touch(c, F->fi[q], F->fj[q]);
         }
         F->q++;
         Frame *C = &fr[depth + 1];
@@ -796,6 +888,8 @@ out:
     free(pc);
     free(pll);
     free(pl);
+    free(pen);
+    free(A);
     free(W);
     free(forb);
     free(c);
