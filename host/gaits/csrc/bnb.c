@@ -47,11 +47,11 @@ typedef struct {
     uint8_t banned[BNB_MAX_K], required[BNB_MAX_K];
     int32_t rowf[BNB_MAX_K], colf[BNB_MAX_K]; /* forced successor / predecessor, -1 */
     int n_forced, n_required;
-    double *W; /* k*k weights at wlam, wmu; wshift = their maximum (costs wshift - W) */
-    double wlam[BNB_MAX_AXES], wmu[NROWS], wshift;
+    double *W; /* k*k weights at wlam, wmu (the assignment maximises them) */
+    double wlam[BNB_MAX_AXES], wmu[NROWS];
     int w_valid;
     /* k*k: pen is 0 on the allowed arcs and INFINITY on the others (kept by touch() as
-     * the region changes), A = (wshift - W) + pen the assignment costs (kept by
+     * the region changes), A = pen - W the assignment costs (kept by
      * set_weights() and touch()), so the shortest paths' inner loop has no test */
     double *A, *pen;
     /* the pool, best first */
@@ -109,20 +109,18 @@ static void set_weights(Ctx *c, const double *lam, const double *mu)
     }
     const double *sd = c->side && per_side != 0.0 ? c->side : c->T; /* T: times 0 */
     const double ps = c->side && per_side != 0.0 ? per_side : 0.0;
-    double *restrict W = c->W, hi = 0.0;
-    for (int e = 0; e < kk; e++) {
-        const double w = (per_arc + ps * sd[e]) + cf[0] * TL[0][e] + cf[1] * TL[1][e] +
-                         cf[2] * TL[2][e] + cf[3] * TL[3][e];
-        W[e] = w;
-        hi = w > hi ? w : hi;
-    }
+    double *restrict W = c->W;
+    const double *restrict T0 = TL[0], *restrict T1 = TL[1], *restrict T2 = TL[2],
+                           *restrict T3 = TL[3], *restrict S = sd;
+    for (int e = 0; e < kk; e++)
+        W[e] = (per_arc + ps * S[e]) + cf[0] * T0[e] + cf[1] * T1[e] + cf[2] * T2[e] +
+               cf[3] * T3[e];
     for (int i = 0; i < k; i++)
         c->W[i * k + i] = 0.0;
     for (int e = 0; e < kk; e++)
-        c->A[e] = (hi - c->W[e]) + c->pen[e];
+        c->A[e] = c->pen[e] - c->W[e];
     memcpy(c->wlam, lam, sizeof c->wlam);
     memcpy(c->wmu, mu, sizeof c->wmu);
-    c->wshift = hi;
     c->w_valid = 1;
 }
 
@@ -130,7 +128,7 @@ static void touch_arc(Ctx *c, int e, int allow)
 {
     c->pen[e] = allow ? 0.0 : INFINITY;
     if (c->w_valid)
-        c->A[e] = (c->wshift - c->W[e]) + c->pen[e];
+        c->A[e] = c->pen[e] - c->W[e];
 }
 
 /* The region changed in row i and column j (a forced or excluded arc i -> j, or a state
@@ -145,13 +143,16 @@ static void touch(Ctx *c, int i, int j)
 }
 
 /* One shortest augmenting path for row `row` (1-indexed) on the allowed arcs, costs
- * wshift - W (>= 0). Returns 0 when no allowed assignment exists. */
+ * A = pen - W (the reduced costs A - u - v are >= 0): Dijkstra from the row, the
+ * potentials moved once at the end (each column reached at distance d by D - d, D the
+ * free column's distance). Returns 0 when no allowed assignment exists. */
 static int augment(Ctx *c, Ap *ap, int row)
 {
     const int n = c->k;
-    /* the columns not yet reached, in increasing order (the first least one is taken, as
-     * in e-maxx's scan of all columns), and those reached (0: the root) */
+    /* the columns not yet reached, in increasing order (the first least one is taken),
+     * and those reached (0: the root) with their distances */
     int32_t todo[BNB_MAX_K], done[BNB_MAX_K + 1];
+    double dist[BNB_MAX_K + 1];
     int nt = n, nd = 0;
     for (int j = 1; j <= n; j++) {
         todo[j - 1] = j;
@@ -160,38 +161,39 @@ static int augment(Ctx *c, Ap *ap, int row)
     }
     ap->p[0] = row;
     int j0 = 0;
+    double d0 = 0.0;
     for (int guard = 0; guard <= n; guard++) { /* each round reaches a new column */
-        done[nd++] = j0;
+        done[nd] = j0;
+        dist[nd++] = d0;
         const int i0 = ap->p[j0];
-        double delta = INFINITY;
+        const double *arow = c->A + (size_t)(i0 - 1) * (size_t)n, base = d0 - ap->u[i0];
+        double best = INFINITY;
         int at = -1;
-        const double *arow = c->A + (size_t)(i0 - 1) * (size_t)n, ui = ap->u[i0];
         for (int t = 0; t < nt; t++) {
             const int j = todo[t];
-            const double cur = arow[j - 1] - ui - ap->v[j]; /* INFINITY: not allowed */
+            const double cur = (arow[j - 1] - ap->v[j]) + base; /* INFINITY: not allowed */
             if (cur < c->minv[j]) {
                 c->minv[j] = cur;
                 c->way[j] = j0;
             }
-            if (c->minv[j] < delta) {
-                delta = c->minv[j];
+            if (c->minv[j] < best) {
+                best = c->minv[j];
                 at = t;
             }
         }
-        if (at < 0 || delta == INFINITY)
+        if (at < 0 || best == INFINITY)
             return 0;
-        const int j1 = todo[at];
-        for (int t = 0; t < nd; t++) {
-            ap->u[ap->p[done[t]]] += delta;
-            ap->v[done[t]] -= delta;
-        }
-        for (int t = 0; t < nt; t++)
-            c->minv[todo[t]] -= delta;
+        j0 = todo[at];
+        d0 = best;
         memmove(todo + at, todo + at + 1, sizeof(int32_t) * (size_t)(nt - at - 1));
         nt--;
-        j0 = j1;
         if (ap->p[j0] == 0)
             break;
+    }
+    for (int t = 0; t < nd; t++) {
+        const double up = d0 - dist[t];
+        ap->u[ap->p[done[t]]] += up;
+        ap->v[done[t]] -= up;
     }
     if (ap->p[j0] != 0)
         return 0;
