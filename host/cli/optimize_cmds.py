@@ -24,10 +24,10 @@ translate+x = J_x - (|J_y| + |J_θ|). --weights: AXIS=W terms; W > 0 desired mot
 W < 0 penalised |residual|, --weights=-x=1,... desired motion along -x.
 
 methods: above K = 8, auto runs the branch and bound (bnb, in C) for every objective;
-the MILP (HiGHS) solves them all too. Random K = 32 rewards: the best gait in 0.3-1.3 s
-and five in 2-4 s with bnb; 3-9 s and 50-120 s with the MILP, where each runner-up
-proves again that no other circuit beats it. --risk 1 at K = 32: 1-9 s with bnb,
-11-52 s with the MILP; --max-std: 3-7 s and 6-11 s.
+the MILP (HiGHS) solves them all too. Random K = 32 rewards (solver time, make bench):
+the best gait in 0.3-0.6 s and five in 0.5-1.3 s with bnb; 2-15 s and 50-120 s with the
+MILP, where each runner-up proves again that no other circuit beats it. --risk 1 at
+K = 32: 0.5-3 s with bnb, 10-45 s with the MILP; --max-std: 1-3 s and 6-11 s.
 --time-limit stops either; the answer then says which places are proven, and the gap.
 
 On a terminal, a status line on stderr shows what the search is doing (the best cost,

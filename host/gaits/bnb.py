@@ -25,7 +25,12 @@ by ``make host-native``); this module asks it the questions that make up an answ
    * a smaller first state s (the states below s left out, s visited)?
    * then position by position: the states before it fixed as the incumbent's, the
      next one a smaller state j (one question per j)? A "yes" gives a new incumbent
-     that follows the old one up to there, and the questions go on after it.
+     that follows the old one up to there, and the questions go on after it. One
+     question per position, the next state anywhere below the incumbent's (as the
+     MILP's probes ask), took more: K = 64 seed 1, 576,542 nodes and 15.5 s against
+     392,694 and 11.3 s. A range of states bounds worse than one, and the questions
+     per j are cheap: 1,076 of 1,088 took at most 3 nodes, and the 3 answered yes took
+     most of the time (one 183,472 nodes).
 
    --top N's further places of that cost follow the one before (``next_key``): the
    deepest position where a larger state can follow its first states, then the first

@@ -236,13 +236,18 @@ def _real_rows() -> list[tuple[str, str, str]]:
                      f"{rb.best.cost:.6g}",
                      f"MILP {t:.2f} s ({state}, {res.stats.get('level_solves', 0)} level "
                      f"solves), without the levels: {tp:.2f} s; goal {GOAL_S[r.K]:g} s"))
-        if r.K == 64 and seed == 0:  # the CLI's default --top 5
+        if r.K == 64 and seed == 0:  # the CLI's default --top 5 (auto: bnb)
+            tb5, rb5 = _timed(lambda r=r: optimize(r, "translate+x", top=5, method="bnb",
+                                                   time_limit=600))
             t5, res5 = _timed(lambda r=r: optimize(r, "translate+x", top=5, method="milp",
                                                    time_limit=600))
-            rows.append(("  the same, --top 5 (the CLI default)",
-                         f"{t5:.2f} s, costs {', '.join(f'{g.cost:.6g}' for g in res5.ranked)}"
-                         f"{'' if res5.optimal else ' (not proven)'}",
-                         f"--top 1: {t:.2f} s"))
+            same = [g.indices for g in rb5.ranked] == [g.indices for g in res5.ranked]
+            rows.append(("  the same, --top 5 (the CLI default), bnb",
+                         f"{tb5:.2f} s, costs {', '.join(f'{g.cost:.6g}' for g in rb5.ranked)}"
+                         f"{'' if rb5.optimal else ' (not proven)'}",
+                         f"MILP --top 5: {t5:.2f} s{'' if res5.optimal else ' (not proven)'}, "
+                         f"{'the same five' if same else 'OTHER GAITS'}; bnb --top 1: "
+                         f"{tb:.2f} s"))
     return rows
 
 
