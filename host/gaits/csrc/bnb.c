@@ -221,8 +221,8 @@ static int solve_full(Ctx *c, Ap *ap)
     return 1;
 }
 
-/* The assignment in ap, solved at other weights, solved again at the current ones (the
- * first step of Jonker and Volgenant's reduction): each row's potential becomes its least
+/* The assignment in ap, solved at other weights, solved again at the current ones by a
+ * row reduction on the old column potentials: each row's potential becomes its least
  * reduced cost, so that every arc's is >= 0; a row keeps its entry when that is still
  * tight, takes its least column when it lost its entry and that column is free, and is
  * otherwise assigned again by one shortest path. A subgradient step moves the weights a

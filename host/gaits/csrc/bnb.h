@@ -16,9 +16,8 @@
  * subgradient steps on (lam, mu); a child starts from its parent's assignment and duals, and
  * needs one shortest augmenting path (the arc it excludes was in that assignment). Each
  * step starts from the step before's assignment: the row potentials are reduced on the
- * old column potentials (the first step of Jonker and Volgenant's method) and only the
- * rows whose entry is no longer tight are assigned again (K = 64: a fifth of the shortest
- * paths of a solve from scratch).
+ * old column potentials and only the rows whose entry is no longer tight are assigned
+ * again (K = 64: a fifth of the shortest paths of a solve from scratch).
  *
  * Branching (Carpaneto and Toth's subtour partition): a cycle S of the node's cover
  * with free arcs f_1..f_m gives the children "f_q excluded, f_1..f_{q-1} forced";
