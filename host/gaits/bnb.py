@@ -30,7 +30,10 @@ by ``make host-native``); this module asks it the questions that make up an answ
      MILP's probes ask), took more: K = 64 seed 1, 576,542 nodes and 15.5 s against
      392,694 and 11.3 s. A range of states bounds worse than one, and the questions
      per j are cheap: 1,076 of 1,088 took at most 3 nodes, and the 3 answered yes took
-     most of the time (one 183,472 nodes).
+     most of the time (one 183,472 nodes). A patching heuristic did not shorten those:
+     at each node that branches, its cover's cycles merged into one circuit by the best
+     exchange of two arcs per merge, offered when in the region; K = 64 seed 1 took
+     382,356 nodes against 392,694, seed 3 the same 261,538 (not kept).
 
    --top N's further places of that cost follow the one before (``next_key``): the
    deepest position where a larger state can follow its first states, then the first
