@@ -25,20 +25,13 @@ by ``make host-native``); this module asks it the questions that make up an answ
    * a smaller first state s (the states below s left out, s visited)?
    * then position by position: the states before it fixed as the incumbent's, the
      next one a smaller state j (one question per j)? A "yes" gives a new incumbent
-     that follows the old one up to there, and the questions go on after it. One
-     question per position, the next state anywhere below the incumbent's (as the
-     MILP's probes ask), took more: K = 64 seed 1, 576,542 nodes and 15.5 s against
-     392,694 and 11.3 s. A range of states bounds worse than one, and the questions
-     per j are cheap: 1,076 of 1,088 took at most 3 nodes, and the 3 answered yes took
-     most of the time (one 183,472 nodes). A patching heuristic did not shorten those:
-     at each node that branches, its cover's cycles merged into one circuit by the best
-     exchange of two arcs per merge, offered when in the region; K = 64 seed 1 took
-     382,356 nodes against 392,694, seed 3 the same 261,538 (not kept).
+     that follows the old one up to there, and the questions go on after it.
 
    --top N's further places of that cost follow the one before (``next_key``): the
    deepest position where a larger state can follow its first states, then the first
    circuit from there on (K = 64 seed 0, five gaits of one cost: 59 s, against 73 s
-   with each place ordered from scratch, the ones before excluded).
+   with each place ordered from scratch, the ones before excluded; 16 s since the
+   warm-started assignments).
 
    With real-valued data the first search prunes below the last cost (ties within
    TIE_TOL are then all in its reach), so it is the whole answer.
@@ -61,7 +54,15 @@ seeds 0 and 1, against 4.4 and 25 s for the two steps. A search that prunes by t
 tie-break key as well (the forced arcs along the incumbent's sequence, then a larger
 state) took 14-54 s where the probes took 1.5-18 s. One question per position (the next
 state any smaller one, not one question per state) took K = 64 seed 1 32 s in all
-against 18.5 s, seed 3 13 s against 14 s.
+against 18.5 s, seed 3 13 s against 14 s. (These figures are from before the warm-started
+assignments of bnb.c, which made every search 2-4x faster: K = 64 seeds 0-3 now take
+2.3-8.8 s in all.) Measured again after them, on seed 1: one question per position took
+576,542 nodes and 15.5 s against 392,694 and 11.3 s. A range of states bounds worse than
+one state, and the questions per state are cheap: 1,076 of 1,088 took at most 3 nodes.
+The 3 answered yes took most of the time (one of them 183,472 nodes). A patching
+heuristic did not shorten those: at each node that branches, its cover's cycles merged
+into one circuit by the best exchange of two arcs per merge, offered when in the region,
+took 382,356 nodes against 392,694 on seed 1 and the same 261,538 on seed 3 (not kept).
 """
 
 from __future__ import annotations
