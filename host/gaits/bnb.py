@@ -328,14 +328,9 @@ class Solver:
         at the start's t is at least as good; repeat from it until no circuit beats the
         last (each step a search above the last's value). K = 32 seeds 0 / 1: the
         optimum after one step (3.3 / 0.8 s); the interval search from there."""
-        from host.gaits.risk import TOL
+        from host.gaits.risk import TOL, risk_value
 
         r = self.risk
-
-        def value(c) -> float:
-            v = self.cost(c) - r * math.sqrt(max(self.variance(c), 0.0))
-            return v - lam * self.duration(c) if lam else v
-
         self.deadline = deadline
         for _ in range(POLISH_STEPS):
             t = math.sqrt(max(self.variance(cyc), 0.0))
@@ -344,10 +339,10 @@ class Solver:
             lin = -r * self.var / (2.0 * t)
             if lam:
                 lin = lin - lam * self.D
-            v = value(cyc)
+            v = risk_value(problem, cyc, lam)
             s = self.search(floor=v + r * t / 2 + TOL * max(1.0, abs(v)), lin=lin,
                             exclude=exclude)
-            if not s.pool or value(s.pool[0][0]) <= v:
+            if not s.pool or risk_value(problem, s.pool[0][0], lam) <= v:
                 break
             cyc = s.pool[0][0]
             if not s.complete:

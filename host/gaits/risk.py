@@ -138,7 +138,7 @@ def _best_rate(problem: Problem, exclude: list, deadline: float,
         solves += used
         if cyc is None:
             return best, ok and best is not None, None, solves
-        n_val = _value(problem, cyc)
+        n_val = risk_value(problem, cyc)
         D = problem.sums(arcs_of(cyc))[2]
         if best is not None and n_val - lam * D <= TOL * max(1.0, abs(n_val)):
             return best, ok, None if not ok else 0.0, solves  # nothing beats rate lam
@@ -168,7 +168,7 @@ def _rate_start(problem: Problem, exclude: list, deadline: float):
     return rates[best], ok[best]
 
 
-def _value(problem: Problem, cyc: tuple[int, ...], lam: float = 0.0) -> float:
+def risk_value(problem: Problem, cyc: tuple[int, ...], lam: float = 0.0) -> float:
     """cost - K·sqrt(V) - lam·D of one circuit (no division by D)."""
     J, V, D = problem.sums(arcs_of(cyc))
     v = float(problem.task.cost(J)) - problem.objective.risk * math.sqrt(max(V, 0.0))
@@ -217,13 +217,13 @@ def _search(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
     vmax = _vmax(problem)
     excl = list(exclude)
     if start is not None:
-        best, best_val = start, _value(problem, start, lam)
+        best, best_val = start, risk_value(problem, start, lam)
     else:
         least = least_variance(problem.var)
         best, best_val = _heuristic_start(problem, exclude, vmax, deadline, lam, least)
         if best is not None:
             best = backend.polish(problem, best, exclude, deadline, lam)
-            best_val = _value(problem, best, lam)
+            best_val = risk_value(problem, best, lam)
         elif _variance(problem, least) > vmax + 1e-9:
             return None, [], True, 0.0, True, 0  # no circuit within the cap
     found_ties: list[tuple[int, ...]] = []
@@ -259,14 +259,14 @@ def _search(problem: Problem, exclude: list, deadline: float, lam: float = 0.0,
             break
         if cyc is None:
             continue
-        val = _value(problem, cyc, lam)
+        val = risk_value(problem, cyc, lam)
         taken = collect  # excluded from here on (never excluded before): the best or a tie
         if not collect:
             if val > best_val:
                 best, best_val = cyc, val
         elif best is None or (val > best_val and not tied(val, best_val)):
             found_ties = [t for t in ([best] if best is not None else []) + found_ties
-                          if tied(_value(problem, t, lam), val)]
+                          if tied(risk_value(problem, t, lam), val)]
             best, best_val = cyc, val
         elif tied(val, best_val):
             if val > best_val:  # the best stays the highest of the tied values
@@ -312,7 +312,7 @@ def _heuristic_start(problem: Problem, exclude: list, vmax: float, deadline: flo
                                    deadline=min(deadline, time.perf_counter() + 1.0))
         cands = [hc, *pool, *cands]
     ok = _allowed(problem, cands, exclude, vmax)
-    return (ok[0], _value(problem, ok[0], lam)) if ok else (None, -math.inf)
+    return (ok[0], risk_value(problem, ok[0], lam)) if ok else (None, -math.inf)
 
 
 def least_variance(var: np.ndarray) -> tuple[int, ...]:
