@@ -284,14 +284,19 @@ static void transition_tick(void)
     if (!t->active) {
         return;
     }
+    /* each mechanism has its own timeout: one that expired is a fault at once,
+     * even while the other is still moving */
+    for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
+        const behaviour_t *b = &g_app.beh[m];
+        if (b->done && b->result == RESULT_TIMEOUT) {
+            app_fault_raise(1u << FAULT_BIT_TRANSITION_TIMEOUT, (uint8_t)(m + 1u), "transition timeout");
+            return;
+        }
+    }
     uint8_t result = RESULT_OK;
     for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
         const behaviour_t *b = &g_app.beh[m];
         if (!b->done) {
-            return;
-        }
-        if (b->result == RESULT_TIMEOUT) {
-            app_fault_raise(1u << FAULT_BIT_TRANSITION_TIMEOUT, (uint8_t)(m + 1u), "transition timeout");
             return;
         }
         if (result == RESULT_OK) {

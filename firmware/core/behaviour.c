@@ -29,8 +29,12 @@ bool behaviour_busy(const behaviour_t *b)
     return !b->done;
 }
 
+/* the first result stands: a timeout is not turned into ok by a late crossing */
 static void finish(behaviour_t *b, uint8_t result, uint32_t now_ms)
 {
+    if (b->done) {
+        return;
+    }
     b->done = true;
     b->result = result;
     b->end_ms = now_ms;
@@ -158,6 +162,7 @@ void behaviour_step(behaviour_t *b, motor_t *m, const beh_params_t *p, float psi
     }
     if (!b->done && now_ms - b->start_ms >= p->timeout_ms) {
         finish(b, RESULT_TIMEOUT, now_ms);
+        hold_here(b, m, BEH_HOLD_POS, now_ms); /* stop driving (the app raises the fault) */
     }
 }
 

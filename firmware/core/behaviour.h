@@ -41,7 +41,9 @@
  * Result ok when the position is within MOTOR_POS_TOL of that end, which it
  * then holds. A stroke to the end it already sits at is done at once.
  * Either type: a transition not done within transition_timeout ends with
- * result timeout (the core then raises the transition_timeout fault).
+ * result timeout and holds where it is (the core then raises the
+ * transition_timeout fault at once, whether or not the other mechanism is
+ * still moving). A result, once given, is not replaced.
  */
 #ifndef MANDUCA_BEHAVIOUR_H
 #define MANDUCA_BEHAVIOUR_H

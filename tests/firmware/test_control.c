@@ -304,6 +304,34 @@ void test_transition_timeout(void)
     CHECK_EQ(th_status().faults, 0);
 }
 
+/* the timeout is per mechanism: the front's own expires while the rear is still
+ * winding. It must be caught then (not when both are done), stop both motors and
+ * stay the result (a later psi crossing must not turn it into ok) */
+void test_transition_timeout_one_mechanism(void)
+{
+    REQUIRE(th_boot_calibrated());
+    CHECK(th_set_config(CFG_TRANSITION_TIMEOUT, 1, 3000.0f)->msg_id == MSG_CONFIG_VALUE);
+    CHECK(th_set_config(CFG_TRANSITION_TIMEOUT, 2, 60.0f)->msg_id == MSG_CONFIG_VALUE);
+    CHECK(th_is_ack(th_set_state(1, 1))); /* both wind, ~80 ms each */
+    uint32_t t0 = fake.ms;
+    const cap_frame_t *flt = th_wait(MSG_FAULT, 500);
+    REQUIRE(flt != NULL);
+    CHECK(th_fault(flt).raised & (1u << FAULT_BIT_TRANSITION_TIMEOUT));
+    CHECK_EQ(th_fault(flt).mech, 2);
+    CHECK(fake.ms - t0 >= 60u && fake.ms - t0 <= 65u);
+    const cap_frame_t *td = fake_last(MSG_TRANSITION_DONE);
+    REQUIRE(td != NULL);
+    CHECK_EQ(th_td(td).result, RESULT_TIMEOUT);
+    CHECK_EQ(fake_duty(0), 0);
+    CHECK_EQ(fake_duty(1), 0);
+    size_t answers = fake_count(MSG_TRANSITION_DONE);
+    th_run_fed(300);
+    CHECK_EQ(fake_duty(0), 0);
+    CHECK_EQ(fake_duty(1), 0);
+    CHECK_EQ(fake_count(MSG_TRANSITION_DONE), answers); /* no second answer */
+    CHECK(th_status().faults & (1u << FAULT_BIT_TRANSITION_TIMEOUT));
+}
+
 static bool motors_off(void)
 {
     return fake_duty(0) == 0 && fake_duty(1) == 0;

@@ -59,6 +59,7 @@
     X(test_sensor_fault_reported_per_mechanism)           \
     X(test_stall)                                         \
     X(test_transition_timeout)                            \
+    X(test_transition_timeout_one_mechanism)              \
     X(test_link_watchdog_mid_gait)                        \
     X(test_watchdog_not_armed_before_first_frame)         \
     X(test_gait_cycles)                                   \
