@@ -201,11 +201,31 @@ static void on_save_config(const req_t *r)
         nack(r, ERR_BUSY, MSG_FIELD_NONE, 0);
         return;
     }
-    /* hal_config_store only runs with the motors stopped: a hold ends here (braked) */
+    /* hal_config_store only runs with the motors stopped (on the board the flash
+     * stalls the core and its control loop): the holds are braked for the store
+     * and resume after it, stored or not */
+    behaviour_t held[APP_MECHANISMS];
+    int32_t hold_at[APP_MECHANISMS];
+    bool driven[APP_MECHANISMS];
     for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
+        held[m] = g_app.beh[m];
+        hold_at[m] = g_app.motor[m].target;
+        driven[m] = g_app.motor[m].mode == MOTOR_POSITION;
         behaviour_idle(&g_app.beh[m], &g_app.motor[m], false);
     }
-    if (!config_save(&g_app.cfg)) {
+    bool saved = config_save(&g_app.cfg);
+    /* the store may have stalled the core (a flash erase): the tick goes on at the
+     * time after it, and the stall is not the host going silent */
+    g_app.now_ms = hal_millis();
+    g_app.last_rx_ms = g_app.now_ms;
+    lis3dh_bus_resume(&g_app.bus, g_app.now_ms);
+    for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
+        if (held[m].phase != BEH_IDLE && driven[m]) {
+            g_app.beh[m] = held[m];
+            motor_goto(&g_app.motor[m], hold_at[m], g_app.now_ms);
+        }
+    }
+    if (!saved) {
         app_log(LOG_LEVEL_ERROR, "configuration store failed");
         nack(r, ERR_FLASH_ERROR, MSG_FIELD_NONE, 0);
         return;

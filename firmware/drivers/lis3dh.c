@@ -201,6 +201,20 @@ void lis3dh_bus_step(lis3dh_bus_t *bus, uint32_t now_ms)
     }
 }
 
+void lis3dh_bus_resume(lis3dh_bus_t *bus, uint32_t now_ms)
+{
+    for (uint8_t i = 0; i < bus->count; i++) {
+        lis3dh_t *s = &bus->dev[i];
+        s->last_sample_ms = now_ms;
+        if (s->state == LIS3DH_ST_RUN && due(now_ms, s->next_ms)) {
+            s->next_ms = now_ms;
+        }
+    }
+    if (bus->owner >= 0) {
+        bus->started_ms = now_ms; /* its own timeout, from now */
+    }
+}
+
 bool lis3dh_take_sample(lis3dh_t *s, int16_t out_mg[3])
 {
     if (!s->have_sample) {

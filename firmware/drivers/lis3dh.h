@@ -95,6 +95,10 @@ void lis3dh_bus_init(lis3dh_bus_t *bus, lis3dh_t *devs, uint8_t count);
 /* Once per tick: finish the transfer in flight (if it ended) and start the next one due. */
 void lis3dh_bus_step(lis3dh_bus_t *bus, uint32_t now_ms);
 
+/* The core was stalled until now_ms (a flash store): a sample that is late, or a
+ * transfer that ran long, is not the sensors' fault. Restarts their clocks. */
+void lis3dh_bus_resume(lis3dh_bus_t *bus, uint32_t now_ms);
+
 /* Take the newest sample (mg) if one arrived since the last call. */
 bool lis3dh_take_sample(lis3dh_t *s, int16_t out_mg[3]);
 

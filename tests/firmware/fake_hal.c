@@ -216,6 +216,7 @@ bool hal_config_load(void *buf, size_t len)
 bool hal_config_store(const void *buf, size_t len)
 {
     fake.stores++;
+    fake.ms += fake.store_stall_ms;
     if (fake.store_fail || len > sizeof(fake.cfg)) {
         return false;
     }

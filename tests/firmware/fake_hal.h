@@ -65,6 +65,7 @@ typedef struct {
     uint8_t cfg[1024];
     size_t cfg_len;
     bool cfg_present, store_fail;
+    uint32_t store_stall_ms; /* the store stalls the core: the clock jumps (board: flash erase) */
     uint32_t stores;
     /* board */
     uint32_t reset_cause, capabilities;

@@ -332,6 +332,52 @@ void test_transition_timeout_one_mechanism(void)
     CHECK(th_status().faults & (1u << FAULT_BIT_TRANSITION_TIMEOUT));
 }
 
+/* SAVE_CONFIG brakes the motors for the flash store; the holds resume after it,
+ * whether the store succeeded or was refused (a NACK changes nothing) */
+void test_save_config_keeps_the_hold(void)
+{
+    REQUIRE(th_boot_calibrated());
+    CHECK(th_is_ack(th_set_state(1, 0)));
+    REQUIRE(th_wait(MSG_TRANSITION_DONE, 3000) != NULL);
+    th_run_fed(300);
+    beh_phase_t phase = g_app.beh[0].phase;
+    int32_t target = g_app.motor[0].target;
+    CHECK(phase == BEH_HOLD || phase == BEH_HOLD_POS);
+    size_t faults = fake_count(MSG_FAULT); /* config_defaulted, at boot */
+    for (int fail = 1; fail >= 0; fail--) {
+        fake.store_fail = fail != 0;
+        const cap_frame_t *a = th_simple(MSG_SAVE_CONFIG);
+        CHECK(fail ? th_is_nack(a, ERR_FLASH_ERROR, 0xFF) : th_is_ack(a));
+        CHECK_EQ(g_app.beh[0].phase, phase);
+        CHECK_EQ(g_app.beh[0].target, 1);
+        CHECK_EQ(g_app.motor[0].mode, MOTOR_POSITION);
+        CHECK_EQ(g_app.motor[0].target, target);
+        CHECK_EQ(th_status().state, 2);
+    }
+    fake.store_fail = false;
+    /* the hold still acts: tendon slips back, the hold corrects it */
+    fake.motor[0].enc -= 600.0;
+    th_run_fed(500);
+    CHECK(abs(g_app.motor[0].pos - target) <= 2 * MOTOR_POS_TOL);
+    CHECK_EQ(fake_count(MSG_FAULT), faults); /* none raised since */
+}
+
+/* a store that stalls the core longer than the link watchdog and the sensors'
+ * staleness limit (a flash erase on the board: up to 0.5 s) is neither the host
+ * going silent nor a sensor fault */
+void test_save_config_stall_is_not_silence(void)
+{
+    REQUIRE(th_boot_calibrated());
+    CHECK(th_set_config(CFG_WATCHDOG_MS, 0, 200.0f)->msg_id == MSG_CONFIG_VALUE);
+    size_t faults = fake_count(MSG_FAULT);
+    fake.store_stall_ms = 500;
+    CHECK(th_is_ack(th_simple(MSG_SAVE_CONFIG)));
+    fake.store_stall_ms = 0;
+    fake_run(150); /* silent, but for less than 200 ms since the store ended */
+    fake_collect();
+    CHECK_EQ(fake_count(MSG_FAULT), faults); /* (any frame would clear the bit) */
+}
+
 static bool motors_off(void)
 {
     return fake_duty(0) == 0 && fake_duty(1) == 0;

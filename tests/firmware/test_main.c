@@ -60,6 +60,8 @@
     X(test_stall)                                         \
     X(test_transition_timeout)                            \
     X(test_transition_timeout_one_mechanism)              \
+    X(test_save_config_keeps_the_hold)                    \
+    X(test_save_config_stall_is_not_silence)              \
     X(test_link_watchdog_mid_gait)                        \
     X(test_watchdog_not_armed_before_first_frame)         \
     X(test_gait_cycles)                                   \
