@@ -216,7 +216,7 @@ class Config:
         if not math.isfinite(v) or not p.min <= v <= p.max:
             raise UsageError(f"{p.name} = {value} is out of range {p.min:g}..{p.max:g} {p.unit}",
                              f"{p.doc}; default {p.default:g}")
-        if _integer_param(p) and v != int(v):
+        if p.integer and v != int(v):
             raise UsageError(f"{p.name} must be a whole number ({p.unit}), not {value}",
                              f"{p.doc}")
         return v
@@ -251,11 +251,6 @@ class Config:
 
     def all(self) -> dict[str, float | dict[int, float]]:
         return {name: self.get(name) for name in CONFIG_NAMES}
-
-
-def _integer_param(p: Any) -> bool:
-    unit = str(p.unit)
-    return unit.startswith("enum") or unit == "bool"
 
 
 # ---------------------------------------------------------------------- telemetry

@@ -120,8 +120,8 @@ def header_defines(s: Schema) -> list[str]:
 def header_types(s: Schema) -> list[str]:
     out = [
         "",
-        "typedef struct { uint8_t id; uint8_t global; float min, max, def; const char *name; }"
-        " cfg_param_desc_t;",
+        "typedef struct { uint8_t id; uint8_t global; uint8_t integer; float min, max, def;"
+        " const char *name; } cfg_param_desc_t;",
         "extern const cfg_param_desc_t cfg_params[CFG_PARAM_COUNT];",
         "const cfg_param_desc_t *cfg_param_find(uint8_t id);   /* NULL if unknown */",
         "",
@@ -344,7 +344,7 @@ def tables(s: Schema) -> list[str]:
     out = ["/* ---------------------------------------------------------------- tables */", "",
            "const cfg_param_desc_t cfg_params[CFG_PARAM_COUNT] = {"]
     for p in sorted(s.config.values(), key=lambda p: p.id):
-        out.append(f"    {{ CFG_{p.name.upper()}, {int(p.scope == 'global')}, "
+        out.append(f"    {{ CFG_{p.name.upper()}, {int(p.scope == 'global')}, {int(p.integer)}, "
                    f"{c_number(p.min, True)}, {c_number(p.max, True)}, "
                    f'{c_number(p.default, True)}, "{p.name}" }},')
     out += ["};", "", "const cfg_param_desc_t *cfg_param_find(uint8_t id)", "{",

@@ -60,7 +60,8 @@ def config_table(s: Schema) -> list[str]:
     out = ["| id | parameter | scope | unit | min | max | default | doc |",
            "|---|---|---|---|---|---|---|---|"]
     for p in sorted(s.config.values(), key=lambda p: p.id):
-        out.append(f"| {p.id} | {p.name} | {p.scope} | {cell(p.unit)} | {p.min:g} | {p.max:g} | "
+        unit = cell(p.unit) + (", whole" if p.integer else "")
+        out.append(f"| {p.id} | {p.name} | {p.scope} | {unit} | {p.min:g} | {p.max:g} | "
                    f"{p.default:g} | {cell(p.doc)} |")
     return out
 

@@ -182,6 +182,7 @@ class ConfigParam:
     max: float
     default: float
     doc: str
+    integer: bool = False  # whole numbers only (enums, flags, ms, Hz)
 
 
 class Table(Mapping):
@@ -375,9 +376,11 @@ def _parse_config(raw: dict[str, Any]) -> list[ConfigParam]:
         p = ConfigParam(_need(s, "id", where), name, _need(s, "scope", where),
                         str(s.get("unit", "")), float(_need(s, "min", where)),
                         float(_need(s, "max", where)), float(_need(s, "default", where)),
-                        str(s.get("doc", "")))
+                        str(s.get("doc", "")), bool(s.get("integer", False)))
         if p.scope not in ("mech", "global"):
             raise SchemaError(f"{where}: scope must be mech or global")
+        if p.integer and any(v != int(v) for v in (p.min, p.max, p.default)):
+            raise SchemaError(f"{where}: an integer parameter needs whole min, max and default")
         if not (p.min <= p.default <= p.max) or not 1 <= p.id <= 255:
             raise SchemaError(f"{where}: need 1 <= id <= 255 and min <= default <= max")
         params.append(p)

@@ -15,10 +15,10 @@ static int slot_of(uint8_t param)
 }
 
 /* enum and bool parameters take whole numbers only */
-static bool is_integral_param(uint8_t param)
+/* the schema's integer = true: enums, flags, ms and Hz (the core uses them as integers) */
+static bool whole_ok(const cfg_param_desc_t *d, float v)
 {
-    return param == CFG_MECH_TYPE || param == CFG_PREFERRED_DIR || param == CFG_SENSOR_AXES ||
-           param == CFG_HAS_ENCODER;
+    return !d->integer || v == (float)(int32_t)v;
 }
 
 bool config_is_mech(uint8_t param)
@@ -67,7 +67,7 @@ static bool values_valid(const config_t *c)
             if (!in_range(&cfg_params[s], v)) {
                 return false;
             }
-            if (is_integral_param(cfg_params[s].id) && v != (float)(int32_t)v) {
+            if (!whole_ok(&cfg_params[s], v)) {
                 return false;
             }
         }
@@ -104,7 +104,7 @@ uint8_t config_check(uint8_t param, uint8_t mech, float value, uint8_t mechs, ui
         *field = 1;
         return ERR_OUT_OF_RANGE;
     }
-    if (!in_range(d, value) || (is_integral_param(param) && value != (float)(int32_t)value)) {
+    if (!in_range(d, value) || !whole_ok(d, value)) {
         *field = 2;
         return ERR_OUT_OF_RANGE;
     }

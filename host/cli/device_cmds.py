@@ -52,7 +52,8 @@ def register(sub: Any) -> None:
                 "manduca clear", cmd_clear)
     p = add_command(sub, "telemetry", "stream telemetry as a live table or CSV",
                     "manduca telemetry --rate 200 --csv run.csv --duration 10", cmd_telemetry)
-    p.add_argument("--rate", type=float, default=100.0, help="samples per second, 1..1000")
+    p.add_argument("--rate", type=float, default=100.0,
+                   help="samples per second, a whole number 1..1000 (default 100)")
     p.add_argument("--csv", metavar="FILE", default=None, help="write CSV to FILE (- = stdout)")
     p.add_argument("--duration", type=float, default=None,
                    help="device seconds to record (default: until Ctrl-C)")
@@ -280,9 +281,9 @@ def cmd_clear(args: argparse.Namespace) -> int:
 
 
 def cmd_telemetry(args: argparse.Namespace) -> int:
-    if not 1 <= args.rate <= 1000:
-        raise UsageError(f"--rate {args.rate:g}: telemetry rate must be 1..1000 Hz",
-                         "e.g. --rate 200")
+    if not 1 <= args.rate <= 1000 or args.rate != int(args.rate):
+        raise UsageError(f"--rate {args.rate:g}: telemetry rate must be a whole number "
+                         "1..1000 Hz", "e.g. --rate 200")
     if args.duration is not None and args.duration <= 0:
         raise UsageError(f"--duration {args.duration:g} must be positive", "e.g. --duration 10")
     out = None

@@ -117,6 +117,20 @@ void test_config_ranges(void)
     CHECK(th_is_nack(th_set_config(CFG_TELEMETRY_RATE, 0, 1001.0f), ERR_OUT_OF_RANGE, 2));
     CHECK(th_set_config(CFG_TELEMETRY_RATE, 0, 1000.0f)->msg_id == MSG_CONFIG_VALUE);
     CHECK(th_is_nack(th_set_config(CFG_STALL_MS, 0, 19.0f), ERR_OUT_OF_RANGE, 2));
+    /* ms and Hz are whole numbers (the core uses them as integers): a fraction is
+     * refused, not truncated behind the host's back */
+    CHECK(th_is_nack(th_set_config(CFG_TELEMETRY_RATE, 0, 0.5f), ERR_OUT_OF_RANGE, 2));
+    CHECK(th_is_nack(th_set_config(CFG_WATCHDOG_MS, 0, 50.7f), ERR_OUT_OF_RANGE, 2));
+    CHECK(th_is_nack(th_set_config(CFG_TRANSITION_TIMEOUT, 1, 100.5f), ERR_OUT_OF_RANGE, 2));
+    CHECK(fabsf(th_get_config(CFG_TELEMETRY_RATE, 0) - 1000.0f) < 1e-6f);
+    CHECK(fabsf(th_get_config(CFG_WATCHDOG_MS, 0) - 500.0f) < 1e-6f);
+    for (int s = 0; s < CFG_PARAM_COUNT; s++) { /* the schema marks every one */
+        uint8_t id = cfg_params[s].id;
+        bool whole = id == CFG_MECH_TYPE || id == CFG_PREFERRED_DIR || id == CFG_SENSOR_AXES ||
+                     id == CFG_HAS_ENCODER || id == CFG_TRANSITION_TIMEOUT || id == CFG_OPEN_LOOP_MS ||
+                     id == CFG_TELEMETRY_RATE || id == CFG_WATCHDOG_MS || id == CFG_STALL_MS;
+        CHECK_EQ(cfg_params[s].integer, whole);
+    }
     /* mechanism field: a mech param needs 1..M, a global one 0 */
     CHECK(th_is_nack(th_set_config(CFG_PSI_STAR, 0, 5.0f), ERR_OUT_OF_RANGE, 1));
     CHECK(th_is_nack(th_set_config(CFG_PSI_STAR, 3, 5.0f), ERR_OUT_OF_RANGE, 1));   /* M = 2 */
@@ -580,6 +594,8 @@ void test_cached_params_follow_the_config(void)
         if (d->id == CFG_MECH_TYPE || d->id == CFG_PREFERRED_DIR || d->id == CFG_SENSOR_AXES ||
             d->id == CFG_HAS_ENCODER) {
             v = (float)(int)(d->max);
+        } else if (d->integer) {
+            v = (float)(int32_t)v; /* ms, Hz */
         }
         if (d->id == CFG_WATCHDOG_MS) {
             v = d->max; /* keep the link alive while the test talks */

@@ -177,6 +177,9 @@ def test_bad_telemetry_rate_and_ping_count(capsys: pytest.CaptureFixture[str]) -
     code, _, err = run(capsys, "telemetry", "--rate", "5000", "--port", "/dev/ttyNOPE")
     assert code == 2
     assert_one_error(err, "1..1000 Hz")
+    code, _, err = run(capsys, "telemetry", "--rate", "2.5", "--port", "/dev/ttyNOPE")
+    assert code == 2
+    assert_one_error(err, "must be a whole number")
     code, _, err = run(capsys, "ping", "-n", "0", "--port", "/dev/ttyNOPE")
     assert code == 2
     assert_one_error(err, "count must be")

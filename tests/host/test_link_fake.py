@@ -132,6 +132,10 @@ def test_config_range_and_names_are_checked_before_sending() -> None:
             dev.config.get("nope")
         with pytest.raises(UsageError, match="whole number"):
             dev.config.set("mech_type", 0.5)
+        with pytest.raises(UsageError, match=r"telemetry_rate must be a whole number \(Hz\)"):
+            dev.config.set("telemetry_rate", 0.5)
+        with pytest.raises(UsageError, match=r"watchdog_ms must be a whole number \(ms\)"):
+            dev.config.set("watchdog_ms", 50.7)
         with pytest.raises(UsageError, match="mechanism 3 does not exist"):
             dev.config.set("psi_star", 5, mech=3)
         assert [x for x in fd.received[n:] if x != "HEARTBEAT" and x != "PING"] == []
