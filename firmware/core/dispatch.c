@@ -31,6 +31,7 @@
 
 typedef struct {
     uint8_t id, seq;
+    uint16_t tag; /* link_request_tag of the payload (dedup) */
 } req_t;
 
 static void reply(const req_t *r, uint8_t msg_id, uint8_t flags, const uint8_t *payload, int n)
@@ -38,7 +39,7 @@ static void reply(const req_t *r, uint8_t msg_id, uint8_t flags, const uint8_t *
     if (n < 0) {
         n = 0;
     }
-    link_reply(&g_app.link, r->id, r->seq, msg_id, (uint8_t)(MANDUCA_FLAG_RESPONSE | flags), payload,
+    link_reply(&g_app.link, r->id, r->seq, r->tag, msg_id, (uint8_t)(MANDUCA_FLAG_RESPONSE | flags), payload,
                (size_t)n);
 }
 
@@ -198,7 +199,7 @@ static void on_set_config(const req_t *r, const frame_t *f)
 static void on_save_config(const req_t *r)
 {
     if (app_moving()) {
-        nack(r, ERR_BUSY, MSG_FIELD_NONE, 0);
+        nack(r, ERR_BUSY, MSG_FIELD_NONE, app_mode());
         return;
     }
     /* hal_config_store only runs with the motors stopped (on the board the flash
@@ -354,12 +355,12 @@ static void execute(const req_t *r, const frame_t *f)
 
 void dispatch_frame(const frame_t *f)
 {
-    req_t r = {f->msg_id, f->seq};
+    req_t r = {f->msg_id, f->seq, link_request_tag(f->payload, f->len)};
     if (f->flags & (MANDUCA_FLAG_RESPONSE | MANDUCA_FLAG_EVENT)) {
         return;
     }
     bool idempotent = f->msg_id == MSG_HELLO || f->msg_id == MSG_HEARTBEAT;
-    if (!idempotent && link_resend_if_duplicate(&g_app.link, f->msg_id, f->seq)) {
+    if (!idempotent && link_resend_if_duplicate(&g_app.link, f->msg_id, f->seq, r.tag)) {
         g_app.rx_duplicates++;
         return;
     }

@@ -6,6 +6,7 @@
 #include <stdarg.h>
 
 #include "generated/manduca_proto.h"
+#include "crc.h"
 #include "hal.h"
 
 void link_init(link_t *l)
@@ -52,7 +53,13 @@ bool link_send(link_t *l, uint8_t msg_id, uint8_t seq, uint8_t flags, const uint
     return true;
 }
 
-void link_reply(link_t *l, uint8_t req_id, uint8_t seq, uint8_t msg_id, uint8_t flags,
+uint16_t link_request_tag(const uint8_t *payload, size_t len)
+{
+    uint8_t n = (uint8_t)len;
+    return crc16_ccitt_false(crc16_ccitt_false(0xFFFFu, &n, 1u), payload, len);
+}
+
+void link_reply(link_t *l, uint8_t req_id, uint8_t seq, uint16_t tag, uint8_t msg_id, uint8_t flags,
                 const uint8_t *payload, size_t len)
 {
     size_t n = frame_encode(msg_id, seq, flags, payload, len, l->cache.buf, sizeof(l->cache.buf));
@@ -60,12 +67,13 @@ void link_reply(link_t *l, uint8_t req_id, uint8_t seq, uint8_t msg_id, uint8_t 
     l->cache_valid = n > 0u;
     l->cache_msg_id = req_id;
     l->cache_seq = seq;
+    l->cache_tag = tag;
     queue_encoded(l, l->cache.buf, n);
 }
 
-bool link_resend_if_duplicate(link_t *l, uint8_t msg_id, uint8_t seq)
+bool link_resend_if_duplicate(link_t *l, uint8_t msg_id, uint8_t seq, uint16_t tag)
 {
-    if (!l->cache_valid || l->cache_msg_id != msg_id || l->cache_seq != seq) {
+    if (!l->cache_valid || l->cache_msg_id != msg_id || l->cache_seq != seq || l->cache_tag != tag) {
         return false;
     }
     queue_encoded(l, l->cache.buf, l->cache.len);

@@ -32,9 +32,11 @@ typedef struct {
     uint8_t head, count;
     uint8_t event_seq;
     uint32_t tx_frames, tx_overflow;
-    /* dedup: the last request and its encoded reply */
+    /* dedup: the last request (id, seq and a CRC of its length and payload) and its
+     * encoded reply */
     bool cache_valid;
     uint8_t cache_msg_id, cache_seq;
+    uint16_t cache_tag;
     link_slot_t cache;
 } link_t;
 
@@ -43,12 +45,16 @@ void link_init(link_t *l);
 /* Encode and queue a frame; false (counted) if the queue is full. */
 bool link_send(link_t *l, uint8_t msg_id, uint8_t seq, uint8_t flags, const uint8_t *payload, size_t len);
 
-/* Encode a reply to request (req_id, seq), remember it for dedup, queue it. */
-void link_reply(link_t *l, uint8_t req_id, uint8_t seq, uint8_t msg_id, uint8_t flags,
+/* A request's dedup tag: CRC-16 of its payload length and payload. */
+uint16_t link_request_tag(const uint8_t *payload, size_t len);
+
+/* Encode a reply to request (req_id, seq, tag), remember it for dedup, queue it. */
+void link_reply(link_t *l, uint8_t req_id, uint8_t seq, uint16_t tag, uint8_t msg_id, uint8_t flags,
                 const uint8_t *payload, size_t len);
 
-/* True (and the cached reply queued again) if (msg_id, seq) is the last request. */
-bool link_resend_if_duplicate(link_t *l, uint8_t msg_id, uint8_t seq);
+/* True (and the cached reply queued again) if (msg_id, seq, tag) is the last request:
+ * a resend. The same seq with another payload is a new request. */
+bool link_resend_if_duplicate(link_t *l, uint8_t msg_id, uint8_t seq, uint16_t tag);
 
 /* Forget the cached request (HELLO starts a session). */
 void link_forget(link_t *l);

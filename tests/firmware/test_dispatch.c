@@ -357,6 +357,21 @@ void test_dedup(void)
     const cap_frame_t *c = th_request_seq(MSG_STOP, sq, NULL, 0, 5);
     CHECK(th_is_ack(c));
     CHECK_EQ(th_status().rx_duplicates, 2);
+    /* same message and seq, another payload: a new request, not a resend */
+    uint8_t cs = th_next_seq();
+    msg_set_config_t w = {CFG_STALL_MS, 0, 300.0f};
+    n = msg_set_config_encode(&w, p, sizeof(p));
+    const cap_frame_t *v1 = th_request_seq(MSG_SET_CONFIG, cs, p, (size_t)n, 5);
+    REQUIRE(v1 != NULL && v1->msg_id == MSG_CONFIG_VALUE);
+    w.value = 777.0f;
+    n = msg_set_config_encode(&w, p, sizeof(p));
+    const cap_frame_t *v2 = th_request_seq(MSG_SET_CONFIG, cs, p, (size_t)n, 5);
+    REQUIRE(v2 != NULL && v2->msg_id == MSG_CONFIG_VALUE);
+    msg_config_value_t cv;
+    msg_config_value_decode(&cv, v2->payload, v2->len);
+    CHECK(fabsf(cv.value - 777.0f) < 1e-6f);
+    CHECK(fabsf(th_get_config(CFG_STALL_MS, 0) - 777.0f) < 1e-6f);
+    CHECK_EQ(th_status().rx_duplicates, 2);
 }
 
 static void store_config_with_psi(float psi)

@@ -84,7 +84,7 @@ extern "C" {
 /* message ids */
 #define MSG_HELLO 0x01  /* h2d -> INFO: Handshake: the host says which protocol it speaks; the device answers INFO. */
 #define MSG_PING 0x02  /* h2d -> PONG: Round-trip probe; the answer carries the device clock. */
-#define MSG_HEARTBEAT 0x03  /* h2d: Keeps the link watchdog fed; no answer. */
+#define MSG_HEARTBEAT 0x03  /* h2d: Keeps the link watchdog fed; no answer (a malformed one is NACKed like any request). */
 #define MSG_GET_STATUS 0x04  /* h2d -> STATUS: Ask for mode, state, faults and link counters. */
 #define MSG_GET_CONFIG 0x05  /* h2d -> CONFIG_VALUE: Read one configuration parameter. */
 #define MSG_SET_CONFIG 0x06  /* h2d -> CONFIG_VALUE: Write one configuration parameter (RAM; SAVE_CONFIG makes it persistent). Refused while moving. */
@@ -196,7 +196,7 @@ uint8_t msg_set_state_check(const msg_set_state_t *m);
 /* RUN_GAIT (0x0A, h2d): Run a periodic state sequence on board: TRANSITION_DONE per transition, GAIT_DONE at the end. */
 typedef struct {
     uint8_t states_count;
-    uint8_t states[16];  /* state indices (base-P reading of the bit string), first state not repeated at the end */
+    uint8_t states[16];  /* 1..16 state indices (base-P reading of the bit string), first state not repeated at the end; none: out_of_range, field 0 */
     uint16_t cycles;  /* cycles to run, 0 = until STOP */
     uint16_t dwell_ms;  /* pause after each transition [ms] */
 } msg_run_gait_t;
@@ -246,7 +246,7 @@ typedef struct {
     uint8_t code;  /* error code ([errors] in this schema) */
     uint8_t request_id;  /* msg_id of the refused request */
     uint8_t field;  /* index of the offending field in the request, 0xFF if none */
-    uint16_t detail;  /* more context: the config param, mechanism or active fault bits */
+    uint16_t detail;  /* more context, by code: out_of_range the config param (0 for other requests); bad_state the behaviour count sent, the mechanism (1-based) whose behaviour is too large, or the gait index of a bad state; busy the mode; fault_active the blocking fault bits; calibration_failed the failed sensors (bit m-1 = mechanism m); bad_length the payload length; bad_version the version received; unknown_message the msg_id; else 0 */
 } msg_nack_t;
 int msg_nack_encode(const msg_nack_t *m, uint8_t *payload, size_t cap);
 int msg_nack_decode(msg_nack_t *m, const uint8_t *payload, size_t len);
