@@ -13,6 +13,7 @@ import logging
 import os
 import sys
 from collections.abc import Callable, Iterable, Sequence
+from pathlib import Path
 from typing import Any
 
 from host.link import DEFAULT_BAUD
@@ -35,7 +36,7 @@ def add_command(sub: Any, name: str, help_text: str, example: str,
 
 def add_port_options(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("device")
-    g.add_argument("--port", default=os.environ.get("MANDUCA_PORT", "auto"),
+    g.add_argument("--port", default=os.environ.get("MANDUCA_PORT") or "auto",
                    help="serial port, pty, socket://HOST:PORT or `auto` (a single ST-Link "
                         "VCP or a running emulator; default, or $MANDUCA_PORT)")
     g.add_argument("--baud", type=int, default=DEFAULT_BAUD,
@@ -44,10 +45,48 @@ def add_port_options(p: argparse.ArgumentParser) -> None:
                    help="print every frame in hex and decoded, with timestamps, to stderr")
 
 
+def check_output_file(path: str | os.PathLike[str], flag: str) -> Path:
+    """A file a command will write, checked before any work: not a folder, and in a
+    folder that exists (none is created behind the user's back)."""
+    from host.errors import UsageError
+
+    p = Path(path)
+    if p.is_dir():
+        raise UsageError(f"{flag} {p} is a folder", f"give a file name, e.g. {flag} out.json")
+    if not p.parent.is_dir():
+        raise UsageError(f"{flag} {p}: the folder {p.parent} does not exist",
+                         "create it first, or write somewhere else")
+    return p
+
+
+def check_output_dir(path: str | os.PathLike[str], flag: str) -> Path:
+    """A folder a command will write into (created if missing): not a file."""
+    from host.errors import UsageError
+
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise UsageError(f"{flag} {p} is a file, not a folder", f"e.g. {flag} runs")
+    return p
+
+
+def check_seed(seed: int) -> None:
+    from host.errors import UsageError
+
+    if not 0 <= seed < 2**63:
+        raise UsageError(f"--seed {seed} is out of range", "use 0 .. 2^63-1")
+
+
 def open_device(args: argparse.Namespace, **kwargs: Any) -> Any:
     """Open the device named by ``--port`` with the handshake done."""
     from host.device import Device
+    from host.errors import UsageError
 
+    if not str(args.port).strip():
+        raise UsageError("--port is empty", "give a port, e.g. --port /dev/ttyACM0, or "
+                         "leave it out (auto)")
+    if not 50 <= args.baud <= 12_000_000:
+        raise UsageError(f"--baud {args.baud} is not a baud rate",
+                         f"e.g. --baud {DEFAULT_BAUD} (the default)")
     setup_logging()
     return Device.open(args.port, trace=args.trace, baud=args.baud, **kwargs)
 
@@ -72,7 +111,9 @@ def setup_logging() -> None:
 def console() -> Any:
     from rich.console import Console
 
-    return Console(highlight=False, soft_wrap=True)
+    # piped: no terminal width to fit, and a table must not cut the names one types
+    return Console(highlight=False, soft_wrap=True,
+                   width=None if sys.stdout.isatty() else 1000)
 
 
 def print_table(title: str | None, columns: Sequence[str], rows: Iterable[Sequence[Any]],

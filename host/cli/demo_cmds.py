@@ -22,16 +22,25 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
+from host.cli.common import check_output_dir, check_output_file, check_seed
 from host.errors import UsageError
 from host.learning.rundir import RunDir
 
 TASKS = ("translate+x", "rotate+", "rotate-")
 DEFAULT_SPEED = 20.0  # x real time; see `make bench` for the figures
+DESCRIPTION = """\
+The whole pipeline on the emulator (the real firmware against a physics model):
+start it, connect over its pty as to a board, calibrate, learn --rounds Euler
+rounds with the emulator's ground truth as the pose source, find the best gait
+for translate+x, rotate+ and rotate-, run each on board for --cycles cycles, and
+write runs/demo-<preset>-<surface>-<seed>-<time>/ with report.md, report.json
+and the plots. Prints a summary table."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="learn, optimise and run gaits on the emulator",
-                       description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
+                       description=DESCRIPTION,
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="Example: manduca demo --preset i-shape --surface table --seed 2")
     p.add_argument("--preset", default="midline-s", help="robot preset (default midline-s)")
     p.add_argument("--surface", default="table", help="surface (default table)")
@@ -49,13 +58,17 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _check(args: argparse.Namespace) -> None:
+    check_seed(args.seed)
+    check_output_dir(args.runs_dir, "--runs-dir")
+    if args.json:
+        check_output_file(args.json, "--json")
     if args.rounds < 1:
         raise UsageError(f"--rounds {args.rounds}: at least one round", "the paper used 20")
     if not 1 <= args.cycles <= 1000:
         raise UsageError(f"--cycles {args.cycles}: give 1..1000", "e.g. --cycles 10")
     if not (math.isfinite(args.speed) and 0 <= args.speed <= 10000):
-        raise UsageError(f"--speed {args.speed}: give 0 (as fast as possible) or a factor",
-                         "e.g. --speed 50")
+        raise UsageError(f"--speed {args.speed}: give 0 (as fast as possible) or a factor "
+                         "> 0 (x real time, at most 10000)", "e.g. --speed 50")
     if not (math.isfinite(args.settle) and 0 <= args.settle <= 10):
         raise UsageError(f"--settle {args.settle}: give 0..10 s", "e.g. --settle 0.3")
 
@@ -262,7 +275,6 @@ def run_demo_cmd(args: argparse.Namespace) -> int:
                             settle_s=args.settle, runs_dir=args.runs_dir,
                             progress=not args.quiet and sys.stderr.isatty(), console=console)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps(rep, indent=1) + "\n")
     Console().print(summary_table(rep, run_dir))
     return 0

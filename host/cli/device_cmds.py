@@ -244,6 +244,9 @@ def cmd_state(args: argparse.Namespace) -> int:
     if not target or not target.isdigit():
         raise UsageError(f"'{args.target}' is not a state",
                          "a state has one behaviour digit per mechanism, e.g. 10")
+    if args.timeout is not None and not 0 < args.timeout < 1e6:
+        raise UsageError(f"--timeout {args.timeout:g} must be a number of seconds > 0",
+                         "e.g. --timeout 5, or leave it out: transition_timeout + 2 s")
     with open_device(args) as dev:
         dev.check_state(target)
         tr = dev.set_state(target, timeout_s=args.timeout)
@@ -284,8 +287,9 @@ def cmd_telemetry(args: argparse.Namespace) -> int:
     if not 1 <= args.rate <= 1000 or args.rate != int(args.rate):
         raise UsageError(f"--rate {args.rate:g}: telemetry rate must be a whole number "
                          "1..1000 Hz", "e.g. --rate 200")
-    if args.duration is not None and args.duration <= 0:
-        raise UsageError(f"--duration {args.duration:g} must be positive", "e.g. --duration 10")
+    if args.duration is not None and not 0 < args.duration < 1e9:
+        raise UsageError(f"--duration {args.duration:g} must be a number of seconds > 0",
+                         "e.g. --duration 10, or leave it out to stream until Ctrl-C")
     out = None
     if args.csv and args.csv != "-":
         try:

@@ -15,6 +15,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
+from host.cli.common import add_port_options, open_device
 from host.errors import DeviceError, UsageError
 from host.learning.gaitrun import GaitRun, execute_gait, predicted_per_cycle
 from host.states import parse_states
@@ -29,10 +30,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "--run runs/table")
     p.add_argument("states", help="the gait's states, comma separated, first not repeated: "
                    "10,11,01")
-    p.add_argument("--port", default="auto", help="serial port or URL (default: auto)")
+    add_port_options(p)
     p.add_argument("--cycles", type=int, default=10, help="cycles to run (10)")
-    p.add_argument("--dwell", type=float, default=0.0, help="pause after each transition, s")
-    p.add_argument("--settle", type=float, default=0.3, help="rest before/after measuring, s")
+    p.add_argument("--dwell", type=float, default=0.0,
+                   help="pause after each transition, device seconds (0)")
+    p.add_argument("--settle", type=float, default=0.3,
+                   help="rest before and after measuring, device seconds (0.3)")
     p.add_argument("--pose", default=None, help="sim | csv:FILE | manual (default: sim on "
                    "the emulator)")
     p.add_argument("--rewards", default=None, help="rewards.json to compare with")
@@ -66,11 +69,18 @@ def run_gait(args: argparse.Namespace) -> int:
     if args.run and not Path(args.run).is_dir():
         raise UsageError(f"--run {args.run}: no such run folder", "give runs/NAME")
     rewards = _rewards(args)
-    from host.cli.learn_cmds import default_pose_spec, open_device
+    from host.cli.learn_cmds import default_pose_spec
     from host.pose import make_pose_source
 
-    with open_device(args.port) as dev:
-        states = parse_states(args.states, dev.info.mechanisms, dev.info.behaviours)
+    with open_device(args) as dev:
+        m, p = dev.info.mechanisms, dev.info.behaviours
+        if rewards is not None and (rewards.mechanisms, rewards.behaviours) != (m, p):
+            raise UsageError(f"{args.rewards or args.run} is for a robot with "
+                             f"{rewards.mechanisms} mechanisms and {rewards.behaviours} "
+                             f"behaviours; this device has {m} and {p}",
+                             "compare with a rewards file learned on this robot, or drop "
+                             "--rewards")
+        states = parse_states(args.states, m, p)
         if len(set(states)) != len(states) or len(states) < 2:
             raise UsageError(f"{args.states} is not a circuit: it needs 2 or more distinct "
                              "states, the first not repeated at the end", "e.g. 10,11,01")

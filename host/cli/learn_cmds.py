@@ -16,6 +16,7 @@ from typing import Any
 
 from rich.console import Console
 
+from host.cli.common import add_port_options, check_output_dir, open_device
 from host.errors import UsageError
 from host.learning.estimates import parse_weights
 from host.learning.progress import RichProgress, matrices_table
@@ -25,6 +26,7 @@ from host.learning.session import check_same_robot, make_learner, new_meta
 
 DEFAULT_TASKS = "translate+x,rotate+,rotate-"
 DEFAULT_CONFIDENCE = 0.95
+MAX_ROUNDS = 1000  # K = 4: 12,000 trials, days of robot time
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -46,11 +48,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "retried (timeout,\nstall) or the run pauses (fault) with the command "
                        "that continues it.",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
-    p.add_argument("--port", default="auto", help="serial port or URL (default: auto)")
+    add_port_options(p)
     p.add_argument("--pose", default=None,
                    help="pose source: sim (emulator truth; the default on the emulator), "
-                   "csv:FILE[,offset=S][,sync=start][,units=mm|cm|m] (tracker export with a "
-                   "time column and x,y,theta or rear_x,rear_y,front_x,front_y), or manual")
+                   "csv:FILE[,offset=S][,sync=start][,units=mm|cm|m][,wait=S] (tracker export "
+                   "with a time column and x,y,theta or rear_x,rear_y,front_x,front_y), or "
+                   "manual")
     p.add_argument("--rounds", type=int, default=None, help="Euler rounds (default 20)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--name", help="run name: results go to runs/NAME/ (default: learn-<time>)")
@@ -81,8 +84,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _check_args(args: argparse.Namespace) -> None:
-    if args.rounds is not None and args.rounds < 1:
-        raise UsageError(f"--rounds {args.rounds}: at least one round is needed",
+    check_output_dir(args.runs_dir, "--runs-dir")
+    for flag, v in (("--name", args.name), ("--weights", args.weights)):
+        if v is not None and not v.strip():
+            raise UsageError(f"{flag} is empty", f"leave {flag} out for the default")
+    if args.rounds is not None and not 1 <= args.rounds <= MAX_ROUNDS:
+        raise UsageError(f"--rounds {args.rounds}: give 1..{MAX_ROUNDS} rounds",
                          "the paper used --rounds 20")
     if args.settle is not None and not (0 <= args.settle <= 60 and math.isfinite(args.settle)):
         raise UsageError(f"--settle {args.settle}: give 0..60 device seconds",
@@ -122,15 +129,6 @@ def _check_args(args: argparse.Namespace) -> None:
                          "drop --rounds/--settle/--weights, or start a new run with --name")
 
 
-def open_device(port: str) -> Any:
-    try:
-        from host.device import Device
-    except ImportError:
-        raise UsageError("the device layer (host.device) is not installed in this build",
-                         "reinstall manduca (`make venv`)") from None
-    return Device.open(port)
-
-
 def default_pose_spec(dev: Any) -> str:
     caps = getattr(dev.info, "capabilities", set()) or set()
     if "emulated" in caps:
@@ -148,7 +146,7 @@ def run_learn(args: argparse.Namespace) -> int:
     if args.resume:  # a wrong folder is reported before anything is opened
         run = RunDir.open(args.resume)
         meta = run.read_meta()
-    with open_device(args.port) as dev:
+    with open_device(args) as dev:
         if meta is not None:
             check_same_robot(meta, dev)
             spec = args.pose or meta["pose"]["spec"]

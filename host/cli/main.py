@@ -37,6 +37,26 @@ class _Parser(argparse.ArgumentParser):
         sys.stderr.write(f"error: {message}\nhint: run `{self.prog} --help` for usage\n")
         raise SystemExit(EXIT_USAGE)
 
+    def parse_args(self, args: Sequence[str] | None = None,  # type: ignore[override]
+                   namespace: argparse.Namespace | None = None) -> argparse.Namespace:
+        ns, extra = self.parse_known_args(args, namespace)
+        if extra:  # the hint names the subcommand's own --help
+            _command_parser(self, sys.argv[1:] if args is None else list(args)).error(
+                f"unrecognized arguments: {' '.join(extra)}")
+        return ns
+
+
+def _command_parser(parser: argparse.ArgumentParser,
+                    argv: Sequence[str]) -> argparse.ArgumentParser:
+    """The deepest subcommand parser that argv names (``manduca synth random ...``)."""
+    for tok in argv:
+        subs = [a for a in parser._actions if isinstance(a, argparse._SubParsersAction)]
+        if subs and tok in subs[0].choices:
+            parser = subs[0].choices[tok]
+        elif not tok.startswith("-"):
+            break
+    return parser
+
 
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(
@@ -54,8 +74,12 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+    except KeyboardInterrupt:  # Ctrl-C while the command modules import
+        sys.stderr.write("interrupted\n")
+        return 130
     if not getattr(args, "func", None):
         parser.print_help()
         return EXIT_USAGE
@@ -69,11 +93,15 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 0
-    except OSError as e:
+    except OSError as e:  # a local file (usage) or the port (device)
         _report(f"{e.strerror or e} ({getattr(e, 'filename', '') or 'I/O'})",
                 "check the path or port and your permissions")
-        return EXIT_DEVICE
+        return EXIT_USAGE if isinstance(e, _PATH_ERRORS) and e.filename else EXIT_DEVICE
     return int(code or 0)
+
+
+_PATH_ERRORS = (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError,
+                PermissionError)
 
 
 def _report(message: str, hint: str | None) -> None:

@@ -43,8 +43,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "state graph) for a locomotion task.", epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("rewards", metavar="REWARDS.json", help="a manduca.rewards/1 file")
-    p.add_argument("--task", default="translate+x",
-                   help=f"{'|'.join(TASKS)}|all (default translate+x)")
+    p.add_argument("--task", default=None,
+                   help=f"{'|'.join(TASKS)}|all (default translate+x; not with --weights)")
     p.add_argument("--top", type=int, default=5, help="how many distinct gaits to rank (5)")
     p.add_argument("--json", action="store_true",
                    help="print JSON instead of tables: per task the ranked gaits, method, "
@@ -64,7 +64,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="time limit of the exact search (bnb or milp) in seconds; "
                         "reports the gap when reached")
-    p.add_argument("--weights", default=None, help="custom cost, e.g. x=1,y=-1,theta=-1")
+    p.add_argument("--weights", default=None,
+                   help="a custom cost instead of --task, e.g. x=1,y=-1,theta=-1")
     p.add_argument("--per-second", action="store_true",
                    help="maximise cost per second of cycle time (needs duration_s)")
     p.add_argument("--risk", type=float, default=0.0, metavar="K",
@@ -75,11 +76,12 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    if args.task is not None and args.weights is not None:
+        raise UsageError(f"--weights is a custom task: it replaces --task {args.task}",
+                         "give --task or --weights, not both")
+    task = args.task or "translate+x"
     rewards = load(args.rewards)
-    if args.task == "all" and args.weights is not None:
-        raise UsageError("--task all and --weights do not combine",
-                         "give --weights alone for one custom task")
-    tasks = list(TASKS) if args.task == "all" else [args.task]
+    tasks = list(TASKS) if task == "all" else [task]
     results = {}
     with SolveStatus() as status:
         for t in tasks:
@@ -88,7 +90,7 @@ def run(args: argparse.Namespace) -> int:
                                   per_second=args.per_second, risk=args.risk,
                                   max_std=args.max_std, progress=status.line(t))
     if args.json:
-        out = {t: r.to_json() for t, r in results.items()} if args.task == "all" \
+        out = {t: r.to_json() for t, r in results.items()} if task == "all" \
             else next(iter(results.values())).to_json()
         sys.stdout.write(json.dumps(out, indent=1) + "\n")
         return 0

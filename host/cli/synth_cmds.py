@@ -17,8 +17,8 @@ None of this is measured motion: the file's ``meta.source`` says ``synthetic ...
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
+from host.cli.common import check_output_file, check_seed
 from host.errors import UsageError
 from host.rewards import Rewards, save
 from host.synthetic import PAPER_TABLE_I, limb_rewards, paper_rewards, random_rewards
@@ -49,7 +49,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--out", "-o", required=True, metavar="FILE", help="the file to write")
     p.add_argument("--force", action="store_true", help="overwrite FILE if it exists")
     p.add_argument("--mechanisms", "-M", type=int, default=None, metavar="M",
-                   help="friction mechanisms (limbs); random: 2, limbs: 3 by default")
+                   help="friction mechanisms M (default 2 for random, 3 for limbs)")
     p.add_argument("--behaviours", "-P", type=int, default=2, metavar="P",
                    help="behaviours per mechanism (default 2); K = P^M states")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
@@ -72,13 +72,16 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    out = Path(args.out)
-    if out.is_dir():
-        raise UsageError(f"--out {out} is a folder", "give a file name, e.g. --out k32.json")
+    out = check_output_file(args.out, "--out")
     if out.exists() and not args.force:
         raise UsageError(f"{out} exists", "add --force to overwrite it, or choose another name")
+    check_seed(args.seed)
     rewards = build(args)
-    save(rewards, out)
+    try:
+        save(rewards, out)
+    except OSError as e:
+        raise UsageError(f"cannot write {out}: {e.strerror or e}",
+                         "check the path and your permissions") from None
     print(f"wrote {out}: K = {rewards.K} states (M = {rewards.mechanisms}, "
           f"P = {rewards.behaviours}), {rewards.meta.get('source', 'synthetic')}")
     return 0
@@ -102,7 +105,8 @@ def build(args: argparse.Namespace) -> Rewards:
         raise UsageError("one state has no transition", "use at least 2 mechanisms or behaviours")
     if args.kind == "limbs":
         if not 0 <= args.noise < 1e6:
-            raise UsageError(f"--noise {args.noise:g} must be >= 0", "e.g. --noise 1")
+            raise UsageError(f"--noise {args.noise:g} must be a std >= 0 (below 1e6)",
+                             "e.g. --noise 1")
         return limb_rewards(m, p, seed=args.seed, noise=args.noise)
     low, high = _range(args.range)
     return random_rewards(m, p, seed=args.seed, low=low, high=high, integer=not args.real,

@@ -81,13 +81,16 @@ class Problem:
         return J, V, D
 
 
+MAX_RISK = 1e6  # std weights beyond it only overflow the arithmetic
+
+
 def build_problem(rewards: Rewards, objective: Objective) -> Problem:
     """Check that the rewards carry what the objective needs, and tabulate it."""
     k = rewards.K
     T = np.stack([np.asarray(rewards.T[a], dtype=float) for a in AXES])
     var = np.zeros((k, k))
-    if objective.risk < 0 or not math.isfinite(objective.risk):
-        raise UsageError(f"--risk {objective.risk:g} must be a finite number >= 0",
+    if not 0 <= objective.risk <= MAX_RISK:
+        raise UsageError(f"--risk {objective.risk:g} must be a number in 0..{MAX_RISK:g}",
                          "e.g. --risk 1 for mean - 1 std")
     if objective.max_std is not None and (not math.isfinite(objective.max_std)
                                           or objective.max_std < 0):

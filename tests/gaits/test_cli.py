@@ -108,7 +108,8 @@ def test_enumerate_refuses_large_k(tmp_path: Path, capsys) -> None:
     (["--time-limit", "-1"], "--time-limit"),
     (["--per-second"], "duration_s"),
     (["--risk", "1"], "std"),
-    (["--task", "all", "--weights", "x=1"], "do not combine"),
+    (["--task", "all", "--weights", "x=1"], "it replaces --task all"),
+    (["--task", "rotate+", "--weights", "x=1"], "give --task or --weights, not both"),
 ])
 def test_bad_arguments(paper_file: Path, capsys, args: list[str], needle: str) -> None:
     code, out, err = run(capsys, "optimize", str(paper_file), *args)

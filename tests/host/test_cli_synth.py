@@ -79,7 +79,7 @@ def test_paper(tmp_path: Path, capsys) -> None:
     (["random", "--shape", "i-shape"], "--shape is for `synth paper`"),
     (["paper", "-M", "3"], "takes no --mechanisms"),
     (["paper", "--seed", "2"], "takes no --mechanisms, --behaviours or --seed"),
-    (["limbs", "--noise=-1"], "--noise -1 must be >= 0"),
+    (["limbs", "--noise=-1"], "--noise -1 must be a std >= 0"),
 ])
 def test_bad_options(tmp_path: Path, capsys, argv: list[str], message: str) -> None:
     f = tmp_path / "never.json"

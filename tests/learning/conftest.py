@@ -2,6 +2,7 @@
 
 import pytest
 
+import host.cli.gait_cmds as gait_cmds
 import host.cli.learn_cmds as learn_cmds
 from host.pose import register
 from tests.learning.fakes import FakeDevice, FakePose
@@ -16,6 +17,7 @@ def fake_seed() -> int:
 @pytest.fixture
 def fake(monkeypatch, fake_seed):
     dev = FakeDevice(noise=0.3, seed=fake_seed)
-    monkeypatch.setattr(learn_cmds, "open_device", lambda port: dev)
+    monkeypatch.setattr(learn_cmds, "open_device", lambda args: dev)
+    monkeypatch.setattr(gait_cmds, "open_device", lambda args: dev)
     register("fake", lambda arg, **_: FakePose(dev), "fake")
     return dev

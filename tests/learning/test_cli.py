@@ -33,7 +33,7 @@ def test_learn_then_resume_then_gait_then_plot(fake, tmp_path, capsys):
 
 
 @pytest.mark.parametrize("argv,match", [
-    (["learn", "--rounds", "0"], "at least one round"),
+    (["learn", "--rounds", "0"], "give 1..1000 rounds"),
     (["learn", "--settle", "-1"], "--settle"),
     (["learn", "--epsilon", "0.1"], "go with --adaptive"),
     (["learn", "--adaptive", "--confidence", "1.5"], "--confidence"),
