@@ -26,6 +26,8 @@ import select
 import socket
 import tty
 
+from host.errors import UsageError
+
 LOCALHOST = "127.0.0.1"
 _READ_CHUNK = 4096
 _MAX_LINE = 64 * 1024  # an observer request longer than this is refused
@@ -36,19 +38,35 @@ def _set_nonblocking(fd: int) -> None:
 
 
 def _replace_symlink(target: str, link: str) -> None:
-    """Point ``link`` at ``target`` atomically (create a temp link, rename it over)."""
-    os.makedirs(os.path.dirname(link) or ".", exist_ok=True)
-    tmp = f"{link}.{os.getpid()}.tmp"
-    with contextlib.suppress(FileNotFoundError):
-        os.unlink(tmp)
-    os.symlink(target, tmp)
-    os.replace(tmp, link)
+    """Point ``link`` at ``target`` atomically (create a temp link, rename it over).
 
-
-def _remove_symlink(link: str, target: str | None) -> None:
-    """Remove ``link`` if it still points at ``target`` (another emulator may own it now)."""
+    Only a symlink is ever replaced (a stale one from an emulator that died): any other
+    file at ``link`` is the user's, so it is refused, never overwritten."""
+    hint = "give --symlink a new path in a writable folder, or 'none' for no link"
+    if os.path.lexists(link) and not os.path.islink(link):
+        raise UsageError(f"the pty symlink {link} already exists and is not a symlink", hint)
+    folder, tmp = os.path.dirname(link) or ".", f"{link}.{os.getpid()}.tmp"
+    if os.path.lexists(folder) and not os.path.isdir(folder):
+        raise UsageError(f"cannot create the pty symlink {link}: {folder} is not a folder", hint)
     try:
-        if target is None or os.readlink(link) == target:
+        os.makedirs(folder, exist_ok=True)
+        if os.path.islink(tmp):
+            os.unlink(tmp)
+        os.symlink(target, tmp)
+        os.replace(tmp, link)
+    except OSError as e:
+        if os.path.islink(tmp):
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+        raise UsageError(f"cannot create the pty symlink {link}: {e.strerror or e}",
+                         hint) from e
+
+
+def _remove_symlink(link: str, target: str) -> None:
+    """Remove ``link`` only if it is still our symlink to ``target`` (another emulator, or
+    the user, may own that path now)."""
+    try:
+        if os.path.islink(link) and os.readlink(link) == target:
             os.unlink(link)
     except OSError:
         pass
@@ -78,13 +96,17 @@ class PtyLink:
         self.master, self._slave = master, slave
         self.path = os.ttyname(slave)
         if self.symlink:
-            _replace_symlink(self.path, self.symlink)
+            try:
+                _replace_symlink(self.path, self.symlink)
+            except BaseException:
+                self.unplug()
+                raise
 
     def unplug(self) -> None:
         """Close both ends and remove the symlink: the host's port goes dead."""
         if self.master is None:
             return
-        if self.symlink:
+        if self.symlink and self.path:
             _remove_symlink(self.symlink, self.path)
         for fd in (self.master, self._slave):
             with contextlib.suppress(OSError):

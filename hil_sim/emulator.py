@@ -15,10 +15,12 @@ import atexit
 import contextlib
 import os
 import shutil
+import struct
 import tempfile
 import threading
 import time
 import weakref
+import zlib
 from typing import Any
 
 from host.errors import DeviceError, ManducaError, UsageError
@@ -56,6 +58,8 @@ class Emulator:
             tcp_port = 0
         if tcp_port is not None and not 0 <= tcp_port <= 65535:
             raise UsageError(f"TCP port {tcp_port} is out of range", "use 1..65535 (0 = any)")
+        if config_path is not None:
+            check_config_path(config_path)
         self.resolved = presets.resolve(preset, surface, voltage, overrides)
         self.preset, self.surface, self.seed = preset, surface, int(seed)
         self._tmpdir: str | None = None
@@ -87,7 +91,8 @@ class Emulator:
                                       tcp_port=tcp_port, observer_port=observer_port)
             except OSError as e:
                 raise DeviceError(f"cannot open the emulator's links: {e.strerror or e}",
-                                  "is the TCP port in use? pick another with --tcp") from e
+                                  "is the TCP port in use? pick another with --tcp or "
+                                  "--observer-port") from e
             self._runner = Runner(self._core, self._bottom, speed, info=self._info,
                                   on_relink=self._write_discovery)
             self._write_discovery()
@@ -254,6 +259,50 @@ class Emulator:
         return f"<Emulator {self.preset} on {self.surface}, seed {self.seed}, {state}>"
 
 
+_CONFIG_MAGIC, _CONFIG_VERSION = 0x43444E4D, 1  # firmware/core/config.h
+
+
+def check_config_path(path: str) -> str | None:
+    """Refuse a config path the sim port could never load or save (a folder, a device, a
+    file in a folder that does not exist). For an existing file that is not a config the
+    firmware saved, return why: the firmware will start from its defaults (config_load)."""
+    hint = "give a file path in an existing folder, e.g. --config runs/sim-config.bin"
+    if not path:
+        raise UsageError("the config path is empty", hint)
+    parent = os.path.dirname(path) or "."
+    if not os.path.isdir(parent):
+        raise UsageError(f"config file {path}: the folder {parent} does not exist", hint)
+    if os.path.isdir(path):
+        raise UsageError(f"config file {path} is a folder", hint)
+    if not os.path.exists(path):
+        return None  # a fresh config; SAVE_CONFIG creates the file
+    if not os.path.isfile(path):
+        raise UsageError(f"config file {path} is not a regular file", hint)
+    try:
+        with open(path, "rb") as f:
+            data = f.read(64 * 1024)
+    except OSError as e:
+        return f"it cannot be read: {e.strerror or e}"
+    return _config_problem(data)
+
+
+def _config_problem(data: bytes) -> str | None:
+    """What ``config_load`` would reject in a stored record (header, schema hash, CRC)."""
+    import protocol
+
+    size = 16 + 4 * protocol.SCHEMA.max_mechanisms * len(protocol.SCHEMA.config)
+    if len(data) < size:
+        return f"{len(data)} bytes, a saved config has {size}"
+    magic, version, size_field, schema_hash = struct.unpack_from("<IHHI", data)
+    if magic != _CONFIG_MAGIC or version != _CONFIG_VERSION or size_field != size:
+        return "it has no config header of this firmware"
+    if schema_hash != protocol.SCHEMA_HASH:
+        return "it was saved by firmware of another protocol schema"
+    if zlib.crc32(data[:size - 4]) != struct.unpack_from("<I", data, size - 4)[0]:
+        return "its CRC does not match"
+    return None
+
+
 def observer_address(text: str) -> tuple[str, int]:
     """Parse ``HOST:PORT`` (the observer line's address)."""
     host, _, port = text.rpartition(":")
@@ -263,4 +312,4 @@ def observer_address(text: str) -> tuple[str, int]:
     return host, int(port)
 
 
-__all__ = ["Emulator", "ManducaError", "observer_address"]
+__all__ = ["Emulator", "ManducaError", "check_config_path", "observer_address"]

@@ -15,7 +15,7 @@ from collections.abc import Callable
 from dataclasses import asdict, dataclass
 
 from host.errors import DeviceError, UsageError
-from host.states import parse_states, state_index
+from host.states import check_circuit, parse_states, state_index
 
 from . import presets
 from .core import SimCore
@@ -23,6 +23,7 @@ from .lockstep import LockstepHost
 
 SWEEP_KEYS = {"d": "d_mm"}
 BOOT_SETTLE_S = 0.5
+MAX_VALUES = 200  # values per sweep
 
 
 @dataclass
@@ -55,9 +56,15 @@ def parse_spec(spec: str) -> tuple[str, list[float]]:
             if len(parts) != 3:
                 raise ValueError
             start, stop, step = parts
+            if not all(math.isfinite(x) for x in parts):
+                raise UsageError(f"sweep range '{rng}' has a value that is not finite",
+                                 "use plain numbers, e.g. d=4:56:4")
             if step <= 0 or stop < start:
                 raise UsageError(f"sweep range '{rng}' is empty or runs backwards",
                                  "use START:STOP:STEP with STOP >= START and STEP > 0")
+            if not (stop - start) / step < MAX_VALUES:  # count first: never build a huge list
+                raise UsageError(f"sweep '{spec}' gives more than {MAX_VALUES} values",
+                                 f"give 1..{MAX_VALUES} values: a larger STEP or a shorter range")
             n = int(math.floor((stop - start) / step + 1e-9)) + 1
             values = [round(start + i * step, 9) for i in range(n)]
         else:
@@ -65,8 +72,9 @@ def parse_spec(spec: str) -> tuple[str, list[float]]:
     except ValueError:
         raise UsageError(f"sweep range '{rng}' is not numbers", "e.g. d=4:56:4 or d=4,30,56"
                          ) from None
-    if not values or len(values) > 200:
-        raise UsageError(f"sweep '{spec}' gives {len(values)} values", "give 1..200 values")
+    if not values or len(values) > MAX_VALUES:
+        raise UsageError(f"sweep '{spec}' gives {len(values)} values",
+                         f"give 1..{MAX_VALUES} values")
     if key == "d" and not all(0.0 <= v <= 60.0 for v in values):
         raise UsageError("d must lie across the 60 mm wide body", "use values in 0..60 mm")
     if not all(math.isfinite(v) for v in values):
@@ -75,9 +83,11 @@ def parse_spec(spec: str) -> tuple[str, list[float]]:
 
 
 def parse_gait(text: str) -> list[int]:
+    """The gait's state indices; refused like `manduca gait` refuses it (not a circuit)."""
     states = parse_states(text, 2, 2)
     if len(states) < 2:
         raise UsageError(f"gait '{text}' has one state", "a gait needs 2 or more, e.g. 00,11")
+    check_circuit(states, text)
     if len(states) > 16:
         raise UsageError(f"gait '{text}' has {len(states)} states", "RUN_GAIT takes at most 16")
     return [state_index(s, 2) for s in states]

@@ -54,6 +54,14 @@ def check_state(state: str, mechanisms: int, behaviours: int = 2) -> str:
     return state
 
 
+def check_circuit(states: list[str], text: str) -> list[str]:
+    """``states`` (parsed from ``text``) if they are a gait: 2 or more distinct states."""
+    if len(set(states)) != len(states) or len(states) < 2:
+        raise UsageError(f"{text} is not a circuit: it needs 2 or more distinct states, the "
+                         "first not repeated at the end", "e.g. 10,11,01")
+    return states
+
+
 def parse_states(text: str, mechanisms: int, behaviours: int = 2) -> list[str]:
     """Parse a comma-separated gait like ``10,11,01`` into checked state strings."""
     parts = [p.strip() for p in text.split(",") if p.strip()]

@@ -18,7 +18,7 @@ from rich.table import Table
 from host.cli.common import add_port_options, open_device
 from host.errors import DeviceError, UsageError
 from host.learning.gaitrun import GaitRun, execute_gait, predicted_per_cycle
-from host.states import parse_states
+from host.states import check_circuit, parse_states
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -80,10 +80,7 @@ def run_gait(args: argparse.Namespace) -> int:
                              f"behaviours; this device has {m} and {p}",
                              "compare with a rewards file learned on this robot, or drop "
                              "--rewards")
-        states = parse_states(args.states, m, p)
-        if len(set(states)) != len(states) or len(states) < 2:
-            raise UsageError(f"{args.states} is not a circuit: it needs 2 or more distinct "
-                             "states, the first not repeated at the end", "e.g. 10,11,01")
+        states = check_circuit(parse_states(args.states, m, p), args.states)
         pose = make_pose_source(args.pose or default_pose_spec(dev), port=args.port)
         if pose.name == "manual":
             raise UsageError("--pose manual measures single transitions while learning, not "

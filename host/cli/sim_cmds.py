@@ -119,6 +119,14 @@ def _check_run(args: argparse.Namespace) -> None:
     if args.duration is not None and not (math.isfinite(args.duration) and args.duration > 0):
         raise UsageError(f"--duration {args.duration}: give device seconds > 0",
                          "e.g. --duration 10")
+    if args.config is not None:
+        from hil_sim.emulator import check_config_path
+
+        why = check_config_path(args.config)
+        if why:
+            print(f"note: --config {args.config} is not a saved config ({why}): the firmware "
+                  "starts from the defaults, and `manduca config save` overwrites the file",
+                  file=sys.stderr, flush=True)
 
 
 # ------------------------------------------------------------------ commands
