@@ -76,6 +76,7 @@ from pathlib import Path
 
 import numpy as np
 
+from host.errors import UsageError
 from host.gaits import clib
 from host.gaits.circuits import canonical
 from host.gaits.narrowing import quiet
@@ -95,6 +96,7 @@ ERRORS = {-1: "k outside [2, 128]", -2: "an argument out of range", -3: "out of 
 DONE = 0  # BNB_DONE (BNB_LIMIT = 2: the search was cut short)
 STOP_FIRST = 1
 POLISH_STEPS = 20  # --risk's tangent steps at most (measured: 1-2 then none better)
+DINKELBACH_MAX_STEPS = 1000
 STRICT = 1.0 - 1e-6  # integral costs: prune below the last cost + 1
 TIE = -1e-6  # ... or below the last cost itself
 
@@ -198,8 +200,7 @@ class Solver:
             np.concatenate([self.T, self.D[None]]))
         # --max-std: every search within V <= max_std^2; --risk: V's intervals
         self.var = np.ascontiguousarray(problem.var, dtype=np.float64)
-        ms = problem.objective.max_std
-        self.cap = None if ms is None else ms * ms + 1e-9
+        self.cap = problem.var_cap
         self.risk = problem.objective.risk
         # --risk's ties are searched at every K: at K = 32 (seeds 0-3) that took no
         # longer (0.65-7.2 s either way), where the MILP's doubled (risk.TIES_MAX_K)
@@ -455,7 +456,10 @@ def solve_top_rate(sv: Solver, n: int, progress, t0: float) -> BnbOutcome:
         left = [c for c in starts if c not in chosen]
         best = left[0] if left else None
         rate = -math.inf if best is None else sv.cost(best) / sv.duration(best)
-        while True:
+        for _ in range(DINKELBACH_MAX_STEPS):  # converges in a few (superlinearly)
+            if math.isinf(rate) and rate > 0:
+                raise UsageError("a gait's cost per second overflows (a transition time "
+                                 "near 0?)", "check duration_s in the rewards file")
             progress(f"place {place}: a rate above {rate:.6g} per s?")
             stats["dinkelbach_steps"] += 1
             s = sv.search(pool=[best] if best is not None else (), rate=None
@@ -474,6 +478,8 @@ def solve_top_rate(sv: Solver, n: int, progress, t0: float) -> BnbOutcome:
                 continue
             best = c  # nothing above the rate: the first circuit of this rate
             break
+        else:
+            optimal = False  # never seen: each step raises the rate, and circuits are finite
         if best is None:
             break
         chosen.append(best)

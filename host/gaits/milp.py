@@ -236,8 +236,7 @@ def solve_top(problem: Problem, n: int, time_limit: float | None,
     model.progress = progress
     progress(f"K = {problem.k}: the best cost")
     if problem.objective.max_std is not None:
-        model.add_extra(problem.var[model.ai, model.aj], -np.inf,
-                        problem.objective.max_std ** 2 + 1e-9)
+        model.add_extra(problem.var[model.ai, model.aj], -np.inf, problem.var_cap)
     found: list[tuple[tuple[int, ...], float]] = []
     proven: list[tuple[int, ...]] = []  # those whose cost is proven the best left
     optimal, gap, infeasible = True, 0.0, False

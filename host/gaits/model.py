@@ -19,12 +19,16 @@ import scipy.sparse as sp
 from scipy.optimize import Bounds, LinearConstraint, milp
 from scipy.sparse.csgraph import maximum_flow
 
+from host.errors import ManducaError
 from host.gaits.circuits import arcs_of, canonical
 from host.gaits.narrowing import quiet as _quiet
 from host.gaits.objective import Problem
 from host.gaits.parallel import Pool, Task
 
 EPS = 1e-6
+# scipy.optimize.milp's status when HiGHS fails in a solve ("Solve error", or "Model
+# error" on a badly scaled model); measured: 2 x 2 random with std, --risk 1 (presolve)
+SOLVE_ERROR = 4
 MAX_LP_ROUNDS = 60
 SEPARATION_SHARE = 0.5  # of the time left, at most, for the root LP's cutting planes
 # HiGHS trusts a pseudocost after 1 branching (default 8 strong-branching tries) from this
@@ -324,6 +328,13 @@ class CycleModel:
                 warnings.simplefilter("ignore", RuntimeWarning)  # objective_bound: verbatim
                 res = milp(c, integrality=self._integrality(), bounds=self.bounds(),
                            constraints=self.constraints(), options=opts)
+                if res.status == SOLVE_ERROR:  # HiGHS's presolve can fail: once without
+                    opts["presolve"] = False
+                    res = milp(c, integrality=self._integrality(), bounds=self.bounds(),
+                               constraints=self.constraints(), options=opts)
+            if res.status == SOLVE_ERROR:
+                raise ManducaError(f"the MILP solver (HiGHS) failed: {res.message}",
+                                   "use --method bnb or auto (the branch and bound)")
             bound = getattr(res, "mip_dual_bound", None)  # nothing in this solve is better
             self.dual_bound = -bound if bound is not None and math.isfinite(bound) else None
             if res.x is not None and cutoff is not None and \

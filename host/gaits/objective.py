@@ -53,6 +53,14 @@ class Problem:
     dur: np.ndarray | None  # (K, K) mean transition time, s
     objective: Objective
 
+    def scaled(self, f: float) -> Problem:
+        """The same problem with every value (cost, std, --max-std) times f > 0: the
+        same gaits win in the same order (cost, risk and rate are all linear in f)."""
+        o = self.objective
+        cap = None if o.max_std is None else o.max_std * f
+        return Problem(self.k, self.T * f, self.var * (f * f), self.dur,
+                       Objective(o.task, o.risk, cap, o.per_second))
+
     @property
     def task(self) -> Task:
         return self.objective.task
@@ -66,10 +74,18 @@ class Problem:
             v = v / D
         return v
 
+    @property
+    def var_cap(self) -> float | None:
+        """--max-std as a cap on V, with the one slack every method uses (1e-9 of the
+        std, relative): a std at the cap is in, whichever method asks."""
+        ms = self.objective.max_std
+        return None if ms is None else (ms * (1.0 + 1e-9)) ** 2 + 1e-18
+
     def feasible(self, V: np.ndarray) -> np.ndarray:  # noqa: N803
-        if self.objective.max_std is None:
+        cap = self.var_cap
+        if cap is None:
             return np.ones(np.shape(V), dtype=bool)
-        return np.sqrt(np.maximum(V, 0.0)) <= self.objective.max_std + 1e-9
+        return np.asarray(V) <= cap
 
     def sums(self, arcs: list[tuple[int, int]]) -> tuple[np.ndarray, float, float | None]:
         """J, V and D of one gait given as its transitions."""
@@ -82,12 +98,21 @@ class Problem:
 
 
 MAX_RISK = 1e6  # std weights beyond it only overflow the arithmetic
+MIN_DURATION_S = 1e-6  # below it a rate can overflow (an audit's 1e-310 s hung a search)
+MAX_VALUE = 1e100  # |reward| and std: sums and squares of them stay finite
 
 
 def build_problem(rewards: Rewards, objective: Objective) -> Problem:
     """Check that the rewards carry what the objective needs, and tabulate it."""
     k = rewards.K
     T = np.stack([np.asarray(rewards.T[a], dtype=float) for a in AXES])
+    big = [a for a in AXES if np.abs(np.asarray(rewards.T[a], dtype=float)).max(initial=0)
+           > MAX_VALUE or (rewards.std is not None and
+                           np.asarray(rewards.std[a], dtype=float).max(initial=0) > MAX_VALUE)]
+    if big:
+        raise UsageError(f"the rewards file has |{big[0]}| values above {MAX_VALUE:g}: "
+                         "too large to rank (the cost's arithmetic would overflow)",
+                         "check its units (mm and degrees)")
     var = np.zeros((k, k))
     if not 0 <= objective.risk <= MAX_RISK:
         raise UsageError(f"--risk {objective.risk:g} must be a number in 0..{MAX_RISK:g}",
@@ -110,8 +135,9 @@ def build_problem(rewards: Rewards, objective: Objective) -> Problem:
                              "has no duration_s", "learn with `manduca learn`, which records them")
         dur = np.asarray(rewards.duration_s, dtype=float)
         off = ~np.eye(k, dtype=bool)
-        if k > 1 and not np.all(dur[off] > 0):
-            i, j = np.argwhere((dur <= 0) & off)[0]
-            raise UsageError(f"duration_s[{i}][{j}] is {dur[i, j]:g}; a transition cannot "
-                             "take no time", "re-learn that transition, or drop --per-second")
+        if k > 1 and not np.all(dur[off] >= MIN_DURATION_S):
+            i, j = np.argwhere((dur < MIN_DURATION_S) & off)[0]
+            raise UsageError(f"duration_s[{i}][{j}] is {dur[i, j]:g} s; a transition takes "
+                             f"at least {MIN_DURATION_S:g} s", "re-learn that transition, or "
+                             "drop --per-second")
     return Problem(k, T, var, dur, objective)

@@ -33,6 +33,7 @@ if TYPE_CHECKING:
     from host.gaits.model import Progress
 
 AUTO_ENUMERATE_MAX_K = 8
+MILP_MAX_VALUE = 4096.0  # the MILP solves rewards scaled to at most this (milp_scale)
 METHODS = ("auto", "enumerate", "milp", "bnb")
 
 
@@ -71,10 +72,9 @@ def optimize(rewards: Rewards, task: str = "translate+x", top: int = 5, method: 
     else:
         cands, productive, optimal, gap, stats = _by_milp(problem, top, time_limit, progress)
         gaits = [_gait(rewards, problem, c) for c in cands]
-    ranked = rank(gaits)
+    ranked = rank(gaits)[:top]  # each method may find more candidates (ties, a pool)
     _add_se2(problem, ranked)
-    se2_best = _se2_best(ranked)
-    ranked = ranked[:top]
+    se2_best = _se2_best(ranked)  # re-ranks exactly the top N, whatever the method
     best = ranked[0] if ranked and ranked[0].cost > TIE_TOL * max(1.0, abs(ranked[0].cost)) \
         else standing_still()
     proven = {canonical(c) for c in stats.pop("proven_cycles", [])}
@@ -144,11 +144,25 @@ def _by_enumeration(rewards: Rewards, problem: Problem, n: int):
     return gaits, scored.productive, True, 0.0, {"circuits_scored": len(scored.cset)}
 
 
+def milp_scale(problem: Problem) -> float:
+    """The power of two that brings the rewards to |value| <= MILP_MAX_VALUE (1 when they
+    are already): HiGHS works to absolute tolerances of about 1e-6 to 1e-9 and returned
+    wrong circuits as proven optimal at 1e8 (an audit's 4 x 4, --top 5: two of five), and
+    a model error near 1e15. A power of two scales exactly, so ties stay ties."""
+    m = max(float(np.abs(problem.T).max(initial=0.0)),
+            math.sqrt(float(problem.var.max(initial=0.0))))
+    if not m > MILP_MAX_VALUE:
+        return 1.0
+    return 2.0 ** -math.ceil(math.log2(m / MILP_MAX_VALUE))
+
+
 def _by_milp(problem: Problem, n: int, time_limit: float | None,
              progress: Progress | None):
     from host.gaits import milp
 
-    out = milp.solve_top(problem, n, time_limit, progress)
+    f = milp_scale(problem)
+    out = milp.solve_top(problem if f == 1.0 else problem.scaled(f), n, time_limit,
+                         progress)
     if not out.cycles and problem.objective.max_std is not None and out.infeasible:
         raise _infeasible(problem)
     # where the incumbent heuristic ran: "C" (host.gaits.native) or "numpy" (its library
@@ -159,7 +173,7 @@ def _by_milp(problem: Problem, n: int, time_limit: float | None,
 
 
 def _infeasible(problem: Problem) -> UsageError:
-    return UsageError(f"no gait has a cost std <= {problem.objective.max_std:g} per cycle",
+    return UsageError(f"no gait has a cost std <= {problem.objective.max_std:.12g} per cycle",
                       "raise --max-std, or learn more trials to shrink the std")
 
 

@@ -178,8 +178,8 @@ def risk_value(problem: Problem, cyc: tuple[int, ...], lam: float = 0.0) -> floa
 def _vmax(problem: Problem) -> float:
     k = problem.k
     vmax = float(np.sort(problem.var[~np.eye(k, dtype=bool)])[::-1][:k].sum())
-    if problem.objective.max_std is not None:
-        vmax = min(vmax, problem.objective.max_std ** 2)
+    if problem.var_cap is not None:
+        vmax = min(vmax, problem.var_cap)
     return vmax
 
 

@@ -357,7 +357,9 @@ static int ranks_before(const Ctx *c, double cx, const int32_t *x, int nx,
 
 static double threshold(const Ctx *c)
 {
-    return (c->pn == c->pcap ? c->pcost[c->pcap - 1] : c->floor) + c->margin;
+    const double base = c->pn == c->pcap ? c->pcost[c->pcap - 1] : c->floor;
+    /* ties wanted (margin < 0): a circuit within the tie tolerance of base ties with it */
+    return base + c->margin - (c->margin < 0.0 && isfinite(base) ? tie_abs(c, base) : 0.0);
 }
 
 static void offer(Ctx *c, const int32_t *cyc, int len)

@@ -28,7 +28,9 @@
  * arcs, then the canonical rotation's sequence (smallest state first), smaller first.
  * A node is pruned when its bound is below  margin + (the pool's last cost when the
  * pool is full, else floor). With integral data, margin = 1 - eps proves the pool's
- * costs (what ties with the last may be missing); margin = -eps finds the ties too.
+ * costs (what ties with the last may be missing); margin = -eps finds the ties too:
+ * a negative margin also keeps what is within tol of that cost (tol * max(1, |cost|)),
+ * so every circuit that ties with it is in reach, whatever the scale of the data.
  *
  * Host code (ctypes): the DFS frames are one heap block, grown with the depth (at
  * most one level per arc); every loop is bounded.
