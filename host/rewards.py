@@ -4,6 +4,9 @@ Row i, column j of each matrix is the reward of the transition
 ``states[i] -> states[j]``. ``std``, ``n``, ``duration_s``, ``units`` and ``meta``
 are optional on input. Every problem with a file is one ``UsageError`` sentence
 that names the key and, where it helps, the row and column.
+
+The diagonal (a state to itself, standing still) is not a transition: DESIGN.md does
+not constrain it, every solver leaves it out, and it is kept as written.
 """
 
 from __future__ import annotations
@@ -24,6 +27,8 @@ from host.states import all_states
 FORMAT = "manduca.rewards/1"
 AXES = ("Tx", "Ty", "Ttheta")
 DEFAULT_UNITS = {"x": "mm", "y": "mm", "theta": "deg"}
+MAX_STATES = 4096  # K = P^M; the MILP solves any K, a K = 4096 file is 3 x 16.8 M entries
+MAX_MECHANISMS = 12  # 2^12 = 4096: bounds P^M before it is computed
 
 
 @dataclass
@@ -77,13 +82,17 @@ def from_dict(d: Any, source: str = "rewards") -> Rewards:
     if not isinstance(d, dict):
         raise _bad(source, "the top level is not a JSON object")
     if d.get("format") != FORMAT:
-        raise _bad(source, f"format is {d.get('format')!r}, expected {FORMAT!r}")
+        raise _bad(source, f"format is {_show(d.get('format'))}, expected {FORMAT!r}")
     m = _positive_int(d, "mechanisms", source)
     p = _positive_int(d, "behaviours", source)
     if p < 2 or p > 10:
-        raise _bad(source, f"behaviours is {p}; it must be 2..10")
-    if p**m > 4096:
-        raise _bad(source, f"{p}^{m} = {p**m} states is more than this tool supports (4096)")
+        raise _bad(source, f"behaviours is {_show(p)}; it must be 2..10")
+    if m > MAX_MECHANISMS:
+        raise _bad(source, f"mechanisms is {_show(m)}; this tool supports 1..{MAX_MECHANISMS} "
+                   f"(K = P^M up to {MAX_STATES} states)")
+    if p**m > MAX_STATES:
+        raise _bad(source, f"{p}^{m} = {p**m} states is more than this tool supports "
+                   f"({MAX_STATES})")
     expected = all_states(m, p)
     states = d.get("states", expected)
     if not isinstance(states, list) or [str(s) for s in states] != expected:
@@ -110,13 +119,17 @@ def from_dict(d: Any, source: str = "rewards") -> Rewards:
     meta = d.get("meta") or {}
     if not isinstance(units, dict) or not isinstance(meta, dict):
         raise _bad(source, "units and meta must be JSON objects")
+    for axis, unit in units.items():
+        if axis not in DEFAULT_UNITS or not isinstance(unit, str):
+            raise _bad(source, f"units.{axis} is {_show(unit)}; units maps x, y and theta to "
+                       "unit names, e.g. \"mm\" and \"deg\"")
     return Rewards(m, p, expected, T, std, n, dur, dict(units), dict(meta))
 
 
 def _positive_int(d: dict, key: str, source: str) -> int:
     v = d.get(key)
     if not isinstance(v, int) or isinstance(v, bool) or v < 1:
-        raise _bad(source, f"{key} must be a positive whole number, got {v!r}")
+        raise _bad(source, f"{key} must be a positive whole number, got {_show(v)}")
     return v
 
 
@@ -131,13 +144,26 @@ def _matrix(v: Any, name: str, k: int, source: str, nonneg: bool = False) -> np.
             raise _bad(source, f"{name} row {i} must have {k} numbers")
         for j, x in enumerate(row):
             if isinstance(x, bool) or not isinstance(x, int | float):
-                raise _bad(source, f"{name}[{i}][{j}] is {x!r}, not a number")
-            if not math.isfinite(x):
-                raise _bad(source, f"{name}[{i}][{j}] is {x}, not a finite number")
+                raise _bad(source, f"{name}[{i}][{j}] is {_show(x)}, not a number")
+            if not _finite(x):
+                raise _bad(source, f"{name}[{i}][{j}] is {_show(x)}, not a finite number")
             if nonneg and x < 0:
                 raise _bad(source, f"{name}[{i}][{j}] is {x}; it cannot be negative")
             out[i, j] = x
     return out
+
+
+def _finite(x: int | float) -> bool:
+    try:
+        return math.isfinite(x)
+    except OverflowError:  # a JSON integer beyond the float range
+        return False
+
+
+def _show(v: Any, width: int = 40) -> str:
+    """``repr(v)`` cut to ``width`` characters, so one bad value keeps the error one line."""
+    r = repr(v)
+    return r if len(r) <= width else f"{r[:width - 3]}... ({len(r)} characters)"
 
 
 def _bad(source: str, what: str) -> UsageError:
@@ -149,17 +175,24 @@ def load(path: str | os.PathLike[str]) -> Rewards:
     """Read and validate a rewards file."""
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise UsageError(f"{p}: no such file",
                          "give the rewards.json that `manduca learn` wrote") from None
     except OSError as e:
         raise UsageError(f"{p}: cannot read it ({e.strerror})", "check the path") from None
+    except UnicodeDecodeError as e:
+        raise UsageError(f"{p}: not a UTF-8 JSON rewards file (byte {e.start} is not UTF-8)",
+                         "give the rewards.json that `manduca learn` or `manduca synth` wrote"
+                         ) from None
     try:
         d = json.loads(text, parse_constant=_reject_constant)
-    except (json.JSONDecodeError, ValueError) as e:
+    except ValueError as e:  # JSONDecodeError, NaN/Infinity, an integer over 4300 digits
         raise UsageError(f"{p}: not valid JSON ({e})", "check the file, or re-run `manduca learn`"
                          ) from None
+    except RecursionError:
+        raise UsageError(f"{p}: not valid JSON (nested too deeply)",
+                         "check the file, or re-run `manduca learn`") from None
     return from_dict(d, str(p))
 
 
@@ -172,12 +205,22 @@ def save(rewards: Rewards, path: str | os.PathLike[str]) -> None:
     write_json_atomic(path, rewards.to_dict())
 
 
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _umask()
+
+
 def write_json_atomic(path: str | os.PathLike[str], obj: Any) -> None:
     """Write JSON so that a reader sees the old file or the new one, never half of one."""
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", dir=p.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)  # as open() would make it (mkstemp makes 0600)
         with os.fdopen(fd, "w") as f:
             json.dump(obj, f, indent=1)
             f.write("\n")

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 from pathlib import Path
 from typing import Any
 
 from host.errors import UsageError
-from host.learning.rundir import RunDir
+from host.learning.rundir import META, RunDir
+
+AXES = ("x", "y", "theta")
 
 TASKS = ("translate+x", "rotate+", "rotate-")
 
@@ -28,23 +31,119 @@ def chosen_gaits(run_dir: Path, rewards: Any) -> dict[str, list[str]]:
     """Gaits per task: the ones the demo chose (gaits.json), else optimised now."""
     f = run_dir / "gaits.json"
     if f.is_file():
-        d = json.loads(f.read_text())
-        return {t: (g.get("best") or {}).get("states") or [] for t, g in d.items()}
+        return _read_chosen(f, rewards.states)
     from host.gaits import optimize
 
     return {t: list(optimize(rewards, task=t, top=1).best.states or []) for t in TASKS}
 
 
+def _read_chosen(f: Path, states: list[str]) -> dict[str, list[str]]:
+    """gaits.json as task -> best circuit, every state checked against the run's."""
+    hint = f"remove {f} and `manduca plot` chooses the gaits again from rewards.json"
+    d = _read_json(f, hint)
+    if not isinstance(d, dict):
+        raise UsageError(f"{f}: not a JSON object of task -> optimize result", hint)
+    out = {}
+    for task, g in d.items():
+        best = (g.get("best") or {}) if isinstance(g, dict) else None
+        cyc = (best.get("states") or []) if isinstance(best, dict) else None
+        if not isinstance(cyc, list) or not all(isinstance(s, str) for s in cyc):
+            raise UsageError(f"{f}: {task!r} has no best.states list of state strings", hint)
+        unknown = [s for s in cyc if s not in states]
+        if unknown:
+            raise UsageError(f"{f}: {task} names state {unknown[0]!r}, which is not a state of "
+                             f"this run ({_states_text(states)})", hint)
+        out[task] = cyc
+    return out
+
+
 def executed_gaits(run_dir: Path) -> dict[str, dict[str, Any]]:
     out = {}
     for f in sorted((run_dir / "gaits").glob("*.json")):
-        try:
-            d = json.loads(f.read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise UsageError(f"{f}: cannot read it ({e})", "remove the damaged file") from None
+        hint = f"remove {f}: the plots then leave that gait out"
+        d = _read_json(f, hint)
+        if not isinstance(d, dict) or not _is_gait(d):
+            raise UsageError(f"{f}: not an executed gait (states, poses and per_cycle lists)",
+                             hint)
         if len(d.get("poses") or []) >= 2:
             out[d.get("task") or f.stem] = d
     return out
+
+
+def _is_gait(d: dict[str, Any]) -> bool:
+    """The keys the plots read have the shapes they need (a lost pose is null)."""
+    states, poses, cycles = d.get("states"), d.get("poses") or [], d.get("per_cycle") or []
+    return (isinstance(states, list) and all(isinstance(s, str) for s in states)
+            and isinstance(d.get("task") or "", str)
+            and isinstance(d.get("predicted") or {}, dict)
+            and _rows(poses, 3) and _rows(cycles, 3))
+
+
+def _rows(v: Any, width: int) -> bool:
+    """Rows of the same length, ``width`` or more numbers each (poses also carry the time)."""
+    return isinstance(v, list) and all(
+        _numbers(r) and len(r) >= width and len(r) == len(v[0]) for r in v)
+
+
+def _numbers(r: Any) -> bool:
+    return isinstance(r, list) and all(
+        x is None or (isinstance(x, int | float) and not isinstance(x, bool)) for x in r)
+
+
+def _check_ci95(rewards: Any, f: Path) -> None:
+    """``meta.ci95`` of rewards.json, which the heatmaps print, is K x K numbers or null."""
+    ci, k = (rewards.meta or {}).get("ci95") or {}, rewards.K
+    if not isinstance(ci, dict) or not all(
+            isinstance(m, list) and len(m) == k and all(_numbers(r) and len(r) == k for r in m)
+            for m in ci.values()):
+        raise UsageError(f"{f}: meta.ci95 must map Tx, Ty and Ttheta to {k}x{k} matrices",
+                         "the run's rewards.json is damaged; rebuild it with "
+                         "`manduca learn --resume " + str(f.parent) + "`")
+
+
+def _meta_weights(run: RunDir, states: list[str]) -> dict[str, float]:
+    """The reward weights from meta.json, whose states must be rewards.json's."""
+    f, hint = run.path / META, "the run's meta.json is damaged; start a new run"
+    meta = run.read_meta()
+    if "states" not in meta:
+        raise UsageError(f"{f}: has no \"states\" list", hint)
+    if meta["states"] != states:
+        raise UsageError(f"{f}: \"states\" differ from the states of rewards.json "
+                         f"({_states_text(states)})", hint)
+    w = meta.get("weights")
+    if not isinstance(w, dict) or not all(
+            isinstance(w.get(a), int | float) and not isinstance(w.get(a), bool) for a in AXES):
+        raise UsageError(f"{f}: \"weights\" must give a number for each of x, y and theta",
+                         hint)
+    return {a: float(w[a]) for a in AXES}
+
+
+def _read_json(f: Path, hint: str) -> Any:
+    try:
+        return json.loads(f.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise UsageError(f"{f}: cannot read it ({e.strerror})", hint) from None
+    except UnicodeDecodeError:
+        raise UsageError(f"{f}: cannot read it (not UTF-8 JSON)", hint) from None
+    except (ValueError, RecursionError) as e:  # JSONDecodeError, JSON nested too deeply
+        raise UsageError(f"{f}: cannot read it ({e})", hint) from None
+
+
+def _states_text(states: list[str]) -> str:
+    return ", ".join(states) if len(states) <= 8 else f"{states[0]} .. {states[-1]}"
+
+
+def _check_out(outdir: Path, label: str) -> None:
+    """Refuse, before any work, a PNG folder that is a file, lies under one, or is not
+    writable."""
+    there = next(p for p in (outdir, *outdir.parents) if p.exists())
+    where = label if there == outdir else f"{label} lies under {there}, which"
+    if not there.is_dir():
+        raise UsageError(f"{where} is a file, not a folder for the PNGs",
+                         "give --out a folder (new or existing), e.g. --out plots")
+    if not os.access(there, os.W_OK | os.X_OK):
+        raise UsageError(f"{where} is a folder you cannot write in",
+                         "give --out a folder you can write in")
 
 
 def make_plots(run_dir: str | Path, out: str | Path | None = None) -> list[Path]:
@@ -52,21 +151,23 @@ def make_plots(run_dir: str | Path, out: str | Path | None = None) -> list[Path]
     from host.rewards import load
 
     run = RunDir.open(run_dir)
-    meta = run.read_meta()
+    outdir = Path(out) if out else run.path / "plots"
+    _check_out(outdir, f"--out {out}" if out else str(outdir))
     if not run.rewards_path.is_file():
         raise UsageError(f"{run.path} has no rewards.json yet",
                          "learn first: `manduca learn --resume " + str(run.path) + "`")
     rewards = load(run.rewards_path)
-    outdir = Path(out) if out else run.path / "plots"
+    _check_ci95(rewards, run.rewards_path)
+    weights = _meta_weights(run, rewards.states)
     trials = run.read_trials()
-    paths = [plots.plot_matrices(rewards, outdir / "matrices.png"),
-             plots.plot_state_graph(rewards.states, chosen_gaits(run.path, rewards),
-                                    outdir / "state_graph.png")]
     ex = executed_gaits(run.path)
+    gaits = chosen_gaits(run.path, rewards)
+    paths = [plots.plot_matrices(rewards, outdir / "matrices.png"),
+             plots.plot_state_graph(rewards.states, gaits, outdir / "state_graph.png")]
     if ex:
         paths.append(plots.plot_trajectories(ex, outdir / "trajectories.png"))
         paths.append(plots.plot_desired_residual(ex, outdir / "desired_residual.png"))
-    paths.append(plots.plot_convergence(trials, list(meta["states"]), dict(meta["weights"]),
+    paths.append(plots.plot_convergence(trials, rewards.states, weights,
                                         outdir / "convergence.png"))
     return paths
 

@@ -62,11 +62,20 @@ class RunDir:
         write_json_atomic(self.path / META, meta)
 
     def read_meta(self) -> dict[str, Any]:
+        """meta.json as a dict; a damaged one (unreadable, not UTF-8 JSON, not an object)
+        is one UsageError."""
+        f, hint = self.path / META, "the run's meta.json is damaged; start a new run"
         try:
-            return json.loads((self.path / META).read_text())
-        except (OSError, json.JSONDecodeError) as e:
-            raise UsageError(f"{self.path / META}: cannot read it ({e})",
-                             "the run's meta.json is damaged; start a new run") from None
+            meta = json.loads(f.read_text(encoding="utf-8"))
+        except OSError as e:
+            raise UsageError(f"{f}: cannot read it ({e.strerror or e})", hint) from None
+        except UnicodeDecodeError:
+            raise UsageError(f"{f}: cannot read it (not UTF-8 JSON)", hint) from None
+        except (ValueError, RecursionError) as e:  # JSONDecodeError, nested too deeply
+            raise UsageError(f"{f}: cannot read it ({e})", hint) from None
+        if not isinstance(meta, dict):
+            raise UsageError(f"{f}: not a JSON object", hint)
+        return meta
 
     def write_rewards(self, rewards: Rewards) -> None:
         save(rewards, self.path / REWARDS)

@@ -132,3 +132,15 @@ def test_gait_checks_the_rewards_file_before_the_robot_moves(
 
     with Device.open(emulator.serial_url) as dev:
         assert dev.status().counters["motion_commands"] == 0  # refused before RUN_GAIT
+
+
+def test_written_files_get_the_usual_mode(tmp_path: Path,
+                                          capsys: pytest.CaptureFixture[str]) -> None:
+    """Written through a temporary file (mkstemp: 0600), then given what open() gives."""
+    import stat
+
+    from host import rewards
+
+    f = tmp_path / "k4.json"
+    assert run(capsys, "synth", "random", "--out", str(f))[0] == 0
+    assert stat.S_IMODE(f.stat().st_mode) == 0o666 & ~rewards._UMASK
