@@ -122,14 +122,17 @@ class SolveStatus:
         def update(text: str) -> None:
             if not self.console.is_terminal:
                 return
-            if self.bar is None:
+            first = self.bar is None
+            if first:
                 from rich.progress import Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
 
                 self.bar = Progress(SpinnerColumn(), TextColumn("{task.description}"),
                                     TimeElapsedColumn(), console=self.console, transient=True)
                 self.task = self.bar.add_task("", total=None)
                 self.bar.start()
-            self.bar.update(self.task, description=f"{task}: {text}")
+            # the first line is drawn at once (a quick solve replaces it before the 10 Hz
+            # refresh would); the ones after it at the refresh's pace
+            self.bar.update(self.task, description=f"{task}: {text}", refresh=first)
         return update
 
 

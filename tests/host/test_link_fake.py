@@ -154,12 +154,18 @@ def test_trace_prints_every_frame_in_hex_and_decoded() -> None:
 
 
 def test_heartbeat_follows_device_time() -> None:
+    """Once the clock has a window of samples (the heartbeat thread's clock PINGs, every
+    0.5 s): right after the handshake its few samples span milliseconds, and a loaded
+    machine's scheduling jitter moved the rate by 20 % (0.12 s here; still 4 heartbeats
+    per watchdog window)."""
     with FakeDevice(speed=1.0) as fd, Device.open(fd.path) as dev:
+        time.sleep(0.6)
         assert dev.link.heartbeat_period() == pytest.approx(0.1, rel=0.1)
         n = fd.received.count("HEARTBEAT")
         time.sleep(0.45)
         assert 3 <= fd.received.count("HEARTBEAT") - n <= 6
     with FakeDevice(speed=20.0) as fd, Device.open(fd.path) as dev:
+        time.sleep(0.6)
         assert dev.link.clock.rate == pytest.approx(20.0, rel=0.1)
         assert dev.link.heartbeat_period() == pytest.approx(0.005, rel=0.15)
 
