@@ -283,21 +283,34 @@ void test_stall(void)
     CHECK_EQ(th_td(th_wait(MSG_TRANSITION_DONE, 3000)).result, RESULT_OK);
 }
 
+/* after a state request: mechanism mech's 60 ms timeout is the fault, at 60-65 ms,
+ * the transition ends with result timeout and both motors are off */
+static bool timed_out_at_60_ms(uint8_t mech)
+{
+    uint32_t t0 = fake.ms;
+    const cap_frame_t *flt = th_wait(MSG_FAULT, 500);
+    if (flt == NULL) {
+        return false;
+    }
+    CHECK(th_fault(flt).raised & (1u << FAULT_BIT_TRANSITION_TIMEOUT));
+    CHECK_EQ(th_fault(flt).mech, mech);
+    CHECK(fake.ms - t0 >= 60u && fake.ms - t0 <= 65u);
+    const cap_frame_t *td = fake_last(MSG_TRANSITION_DONE);
+    if (td == NULL) {
+        return false;
+    }
+    CHECK_EQ(th_td(td).result, RESULT_TIMEOUT);
+    CHECK_EQ(fake_duty(0), 0);
+    CHECK_EQ(fake_duty(1), 0);
+    return true;
+}
+
 void test_transition_timeout(void)
 {
     REQUIRE(th_boot_calibrated());
     CHECK(th_set_config(CFG_TRANSITION_TIMEOUT, 1, 60.0f)->msg_id == MSG_CONFIG_VALUE);
     CHECK(th_is_ack(th_set_state(1, 0))); /* needs ~80 ms of winding */
-    uint32_t t0 = fake.ms;
-    const cap_frame_t *flt = th_wait(MSG_FAULT, 500);
-    REQUIRE(flt != NULL);
-    CHECK(th_fault(flt).raised & (1u << FAULT_BIT_TRANSITION_TIMEOUT));
-    CHECK_EQ(th_fault(flt).mech, 1);
-    CHECK(fake.ms - t0 >= 60u && fake.ms - t0 <= 65u);
-    const cap_frame_t *td = fake_last(MSG_TRANSITION_DONE);
-    REQUIRE(td != NULL);
-    CHECK_EQ(th_td(td).result, RESULT_TIMEOUT);
-    CHECK_EQ(fake_duty(0), 0);
+    REQUIRE(timed_out_at_60_ms(1));
     CHECK(th_status().faults & (1u << FAULT_BIT_TRANSITION_TIMEOUT));
     CHECK(th_is_nack(th_set_state(1, 0), ERR_FAULT_ACTIVE, 0xFF));
     CHECK(th_is_ack(th_simple(MSG_CLEAR_FAULT)));
@@ -313,17 +326,7 @@ void test_transition_timeout_one_mechanism(void)
     CHECK(th_set_config(CFG_TRANSITION_TIMEOUT, 1, 3000.0f)->msg_id == MSG_CONFIG_VALUE);
     CHECK(th_set_config(CFG_TRANSITION_TIMEOUT, 2, 60.0f)->msg_id == MSG_CONFIG_VALUE);
     CHECK(th_is_ack(th_set_state(1, 1))); /* both wind, ~80 ms each */
-    uint32_t t0 = fake.ms;
-    const cap_frame_t *flt = th_wait(MSG_FAULT, 500);
-    REQUIRE(flt != NULL);
-    CHECK(th_fault(flt).raised & (1u << FAULT_BIT_TRANSITION_TIMEOUT));
-    CHECK_EQ(th_fault(flt).mech, 2);
-    CHECK(fake.ms - t0 >= 60u && fake.ms - t0 <= 65u);
-    const cap_frame_t *td = fake_last(MSG_TRANSITION_DONE);
-    REQUIRE(td != NULL);
-    CHECK_EQ(th_td(td).result, RESULT_TIMEOUT);
-    CHECK_EQ(fake_duty(0), 0);
-    CHECK_EQ(fake_duty(1), 0);
+    REQUIRE(timed_out_at_60_ms(2));
     size_t answers = fake_count(MSG_TRANSITION_DONE);
     th_run_fed(300);
     CHECK_EQ(fake_duty(0), 0);

@@ -10,25 +10,14 @@ import pytest
 from hil_sim import Emulator
 from hil_sim.bottom import PtyLink
 from hil_sim.sweep import parse_gait, parse_spec
-from host.cli.main import main
 from host.errors import UsageError
+from tests.clihelp import assert_one_error, run
 
 from .framehost import FrameHost
 
 RUN = ("--duration", "0.5", "--speed", "0")
 
 
-def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_one_error(err: str, *words: str) -> None:
-    lines = err.strip().splitlines()
-    assert "Traceback" not in err
-    assert len(lines) == 2 and lines[0].startswith("error: ") and lines[1].startswith("hint: "), err
-    assert all(w in lines[0] for w in words), err
 
 
 # ------------------------------------------------------------------ --symlink

@@ -11,7 +11,7 @@ import pytest
 from host.cli import common
 from host.cli import main as cli_main
 from host.cli.main import main
-from tests.host.test_cli_device import assert_one_error, run
+from tests.clihelp import assert_one_error, run
 
 
 @pytest.mark.parametrize("argv, words", [

@@ -11,15 +11,11 @@ from pathlib import Path
 import pytest
 
 from host.cli.main import main
+from tests.clihelp import assert_one_error, run
 from tests.host.fakedev import FakeDevice
 
 ROOT = Path(__file__).resolve().parents[2]
 
-
-def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
 
 
 def run_subprocess(*argv: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
@@ -28,13 +24,6 @@ def run_subprocess(*argv: str, timeout: float = 60.0) -> subprocess.CompletedPro
     return subprocess.run([sys.executable, "-m", "host.cli.main", *argv], capture_output=True,
                           text=True, timeout=timeout, cwd=ROOT, env=env)
 
-
-def assert_one_error(err: str, *words: str) -> None:
-    lines = [ln for ln in err.strip().splitlines() if not ln.startswith("note: ")]
-    assert "Traceback" not in err
-    assert lines[0].startswith("error: ") and all(w in err for w in words), err
-    assert len([ln for ln in lines if ln.startswith("error: ")]) == 1
-    assert lines[-1].startswith("hint: "), err
 
 
 # ---------------------------------------------------------------------- every command

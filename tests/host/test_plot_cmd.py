@@ -11,30 +11,18 @@ from typing import Any
 import pytest
 
 import host.rewards
-from host.cli.main import build_parser, main
+from host.cli.main import build_parser
 from host.cli.plot_cmds import TASKS
-from host.gaits import optimize
-from host.learning.gaitrun import execute_gait, predicted_per_cycle
 from host.learning.rundir import RunDir
 from host.learning.session import make_learner, new_meta
 from host.rewards import load, write_json_atomic
-from tests.learning.fakes import FakeDevice, FakePose
+from tests.clihelp import assert_one_error, run
+from tests.learning.fakes import FakeDevice, FakePose, run_best_gaits
 
 PNGS = {"matrices.png", "state_graph.png", "trajectories.png", "desired_residual.png",
         "convergence.png"}
 
 
-def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_one_error(err: str, *words: str) -> None:
-    lines = err.strip().splitlines()
-    assert "Traceback" not in err
-    assert len(lines) == 2 and lines[0].startswith("error: "), err
-    assert lines[1].startswith("hint: ") and all(w in lines[0] for w in words), err
 
 
 @pytest.fixture(scope="module")
@@ -48,17 +36,7 @@ def demo_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
                     settle_s=0.1, pose=pose)
     run.write_meta(meta)
     make_learner(dev, pose, run, meta).learn()
-    rewards = load(run.rewards_path)
-    gaits: dict[str, Any] = {}
-    for task in TASKS:
-        res = optimize(rewards, task=task, top=5)
-        gaits[task] = res.to_json()
-        if res.best.states:
-            g = execute_gait(dev, pose, res.best.states, 3, 0.0, 0.1)
-            g.predicted = predicted_per_cycle(rewards, res.best.states)
-            d = g.to_json()
-            d["task"] = task
-            write_json_atomic(run.path / "gaits" / f"{task}.json", d)
+    gaits, _ = run_best_gaits(dev, pose, run.path, load(run.rewards_path), TASKS)
     write_json_atomic(run.path / "gaits.json", gaits)
     return run.path
 

@@ -11,23 +11,10 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from host.cli.main import main
 from host.errors import UsageError
 from host.rewards import MAX_MECHANISMS, MAX_STATES, from_dict, load
 from host.synthetic import paper_rewards
-
-
-def run(capsys: pytest.CaptureFixture[str], *argv: str) -> tuple[int, str, str]:
-    code = main(list(argv))
-    out, err = capsys.readouterr()
-    return code, out, err
-
-
-def assert_one_error(err: str, *words: str) -> None:
-    lines = err.strip().splitlines()
-    assert "Traceback" not in err
-    assert len(lines) == 2 and lines[0].startswith("error: "), err
-    assert lines[1].startswith("hint: ") and all(w in lines[0] for w in words), err
+from tests.clihelp import assert_one_error, run
 
 
 def good() -> dict[str, Any]:

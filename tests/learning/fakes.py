@@ -131,3 +131,27 @@ class FakePose(PoseSource):
 
     def pose(self) -> Pose:
         return Pose(self.dev.x, self.dev.y, self.dev.th, self.dev.t)
+
+
+def run_best_gaits(dev: FakeDevice, pose: FakePose, run_path, rewards, tasks,
+                   top: int = 5, cycles: int = 3) -> tuple[dict, dict]:
+    """What `manduca demo` does after learning: the best gait of every task optimised
+    (``gaits.json``) and run (``gaits/TASK.json``). Returns (gaits, executed)."""
+    from pathlib import Path
+
+    from host.gaits import optimize
+    from host.learning.gaitrun import execute_gait, predicted_per_cycle
+    from host.rewards import write_json_atomic
+
+    gaits, executed = {}, {}
+    for task in tasks:
+        res = optimize(rewards, task=task, top=top)
+        gaits[task] = res.to_json()
+        if res.best.states:
+            g = execute_gait(dev, pose, res.best.states, cycles, 0.0, 0.1)
+            g.predicted = predicted_per_cycle(rewards, res.best.states)
+            d = g.to_json()
+            d["task"] = task
+            write_json_atomic(Path(run_path) / "gaits" / f"{task}.json", d)
+            executed[task] = g.executed_json()
+    return gaits, executed

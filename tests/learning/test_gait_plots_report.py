@@ -9,8 +9,8 @@ from host.learning.gaitrun import execute_gait, predicted_per_cycle
 from host.learning.rundir import RunDir
 from host.learning.session import make_learner, new_meta
 from host.report import EXECUTED_KEYS, KEYS, build_report, report_markdown
-from host.rewards import load, write_json_atomic
-from tests.learning.fakes import FakeDevice, FakePose
+from host.rewards import load
+from tests.learning.fakes import FakeDevice, FakePose, run_best_gaits
 
 
 @pytest.fixture
@@ -54,19 +54,7 @@ def test_failed_gait_keeps_the_complete_cycles(learned):
 def test_plots_and_report(learned, tmp_path):
     dev, pose, run, meta = learned
     r = load(run.rewards_path)
-    executed, gaits = {}, {}
-    from host.gaits import optimize
-
-    for task in ("translate+x", "rotate+", "rotate-"):
-        res = optimize(r, task=task)
-        gaits[task] = res.to_json()
-        if res.best.states:
-            g = execute_gait(dev, pose, res.best.states, 3, 0.0, 0.1)
-            g.predicted = predicted_per_cycle(r, res.best.states)
-            d = g.to_json()
-            d["task"] = task
-            write_json_atomic(run.path / "gaits" / f"{task}.json", d)
-            executed[task] = g.executed_json()
+    gaits, executed = run_best_gaits(dev, pose, run.path, r, ("translate+x", "rotate+", "rotate-"))
     pngs = make_plots(run.path)
     assert {p.name for p in pngs} == {"matrices.png", "state_graph.png", "trajectories.png",
                                       "desired_residual.png", "convergence.png"}
