@@ -205,6 +205,20 @@ def save(rewards: Rewards, path: str | os.PathLike[str]) -> None:
     write_json_atomic(path, rewards.to_dict())
 
 
+def read_json(path: str | os.PathLike[str], hint: str) -> Any:
+    """A JSON file's value. An unreadable, non-UTF-8 or malformed file (nested too deeply
+    included) is one UsageError naming the file, with ``hint``."""
+    p = Path(path)
+    try:
+        return json.loads(p.read_text(encoding="utf-8"))
+    except OSError as e:
+        raise UsageError(f"{p}: cannot read it ({e.strerror or e})", hint) from None
+    except UnicodeDecodeError:
+        raise UsageError(f"{p}: cannot read it (not UTF-8 JSON)", hint) from None
+    except (ValueError, RecursionError) as e:  # JSONDecodeError, nested too deeply
+        raise UsageError(f"{p}: cannot read it ({e})", hint) from None
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)

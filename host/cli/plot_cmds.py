@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import argparse
-import json
 import os
 from pathlib import Path
 from typing import Any
 
 from host.errors import UsageError
+from host.learning.gaitrun import load_gait_run, numbers
 from host.learning.rundir import META, RunDir
+from host.rewards import read_json
 
 AXES = ("x", "y", "theta")
 
@@ -40,7 +41,7 @@ def chosen_gaits(run_dir: Path, rewards: Any) -> dict[str, list[str]]:
 def _read_chosen(f: Path, states: list[str]) -> dict[str, list[str]]:
     """gaits.json as task -> best circuit, every state checked against the run's."""
     hint = f"remove {f} and `manduca plot` chooses the gaits again from rewards.json"
-    d = _read_json(f, hint)
+    d = read_json(f, hint)
     if not isinstance(d, dict):
         raise UsageError(f"{f}: not a JSON object of task -> optimize result", hint)
     out = {}
@@ -60,41 +61,17 @@ def _read_chosen(f: Path, states: list[str]) -> dict[str, list[str]]:
 def executed_gaits(run_dir: Path) -> dict[str, dict[str, Any]]:
     out = {}
     for f in sorted((run_dir / "gaits").glob("*.json")):
-        hint = f"remove {f}: the plots then leave that gait out"
-        d = _read_json(f, hint)
-        if not isinstance(d, dict) or not _is_gait(d):
-            raise UsageError(f"{f}: not an executed gait (states, poses and per_cycle lists)",
-                             hint)
+        d = load_gait_run(f, f"remove {f}: the plots then leave that gait out")
         if len(d.get("poses") or []) >= 2:
             out[d.get("task") or f.stem] = d
     return out
-
-
-def _is_gait(d: dict[str, Any]) -> bool:
-    """The keys the plots read have the shapes they need (a lost pose is null)."""
-    states, poses, cycles = d.get("states"), d.get("poses") or [], d.get("per_cycle") or []
-    return (isinstance(states, list) and all(isinstance(s, str) for s in states)
-            and isinstance(d.get("task") or "", str)
-            and isinstance(d.get("predicted") or {}, dict)
-            and _rows(poses, 3) and _rows(cycles, 3))
-
-
-def _rows(v: Any, width: int) -> bool:
-    """Rows of the same length, ``width`` or more numbers each (poses also carry the time)."""
-    return isinstance(v, list) and all(
-        _numbers(r) and len(r) >= width and len(r) == len(v[0]) for r in v)
-
-
-def _numbers(r: Any) -> bool:
-    return isinstance(r, list) and all(
-        x is None or (isinstance(x, int | float) and not isinstance(x, bool)) for x in r)
 
 
 def _check_ci95(rewards: Any, f: Path) -> None:
     """``meta.ci95`` of rewards.json, which the heatmaps print, is K x K numbers or null."""
     ci, k = (rewards.meta or {}).get("ci95") or {}, rewards.K
     if not isinstance(ci, dict) or not all(
-            isinstance(m, list) and len(m) == k and all(_numbers(r) and len(r) == k for r in m)
+            isinstance(m, list) and len(m) == k and all(numbers(r) and len(r) == k for r in m)
             for m in ci.values()):
         raise UsageError(f"{f}: meta.ci95 must map Tx, Ty and Ttheta to {k}x{k} matrices",
                          "the run's rewards.json is damaged; rebuild it with "
@@ -116,17 +93,6 @@ def _meta_weights(run: RunDir, states: list[str]) -> dict[str, float]:
         raise UsageError(f"{f}: \"weights\" must give a number for each of x, y and theta",
                          hint)
     return {a: float(w[a]) for a in AXES}
-
-
-def _read_json(f: Path, hint: str) -> Any:
-    try:
-        return json.loads(f.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise UsageError(f"{f}: cannot read it ({e.strerror})", hint) from None
-    except UnicodeDecodeError:
-        raise UsageError(f"{f}: cannot read it (not UTF-8 JSON)", hint) from None
-    except (ValueError, RecursionError) as e:  # JSONDecodeError, JSON nested too deeply
-        raise UsageError(f"{f}: cannot read it ({e})", hint) from None
 
 
 def _states_text(states: list[str]) -> str:

@@ -14,7 +14,6 @@ divided by the learning weights to get mm and degrees).
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,10 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from host.errors import DeviceError
+from host.errors import DeviceError, UsageError
 from host.learning.frame import Pose, robot_frame_delta
 from host.learning.records import jsonable
-from host.rewards import write_json_atomic
+from host.rewards import read_json, write_json_atomic
 
 
 @dataclass
@@ -71,8 +70,34 @@ class GaitRun:
         write_json_atomic(path, self.to_json())
 
 
-def load_gait_run(path: str | Path) -> dict[str, Any]:
-    return json.loads(Path(path).read_text())
+def load_gait_run(path: str | Path, hint: str) -> dict[str, Any]:
+    """A saved GaitRun (``to_json``), its keys checked to have the shapes readers use
+    (a lost pose is null); a damaged file is one UsageError with ``hint``."""
+    d = read_json(path, hint)
+    if not isinstance(d, dict) or not _is_gait(d):
+        raise UsageError(f"{path}: not an executed gait (states, poses and per_cycle lists)",
+                         hint)
+    return d
+
+
+def _is_gait(d: dict[str, Any]) -> bool:
+    states, poses, cycles = d.get("states"), d.get("poses") or [], d.get("per_cycle") or []
+    return (isinstance(states, list) and all(isinstance(s, str) for s in states)
+            and isinstance(d.get("task") or "", str)
+            and isinstance(d.get("predicted") or {}, dict)
+            and _rows(poses, 3) and _rows(cycles, 3))
+
+
+def _rows(v: Any, width: int) -> bool:
+    """Rows of the same length, ``width`` or more numbers each (poses also carry the time)."""
+    return isinstance(v, list) and all(
+        numbers(r) and len(r) >= width and len(r) == len(v[0]) for r in v)
+
+
+def numbers(r: Any) -> bool:
+    """A list of numbers (or nulls: a value that was lost)."""
+    return isinstance(r, list) and all(
+        x is None or (isinstance(x, int | float) and not isinstance(x, bool)) for x in r)
 
 
 def predicted_per_cycle(rewards: Any, states: list[str]) -> dict[str, float]:

@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Any
 
 from host.errors import UsageError
-from host.rewards import Rewards, save, write_json_atomic
+from host.rewards import Rewards, read_json, save, write_json_atomic
 
 TRIALS = "trials.jsonl"
 META = "meta.json"
@@ -65,14 +65,7 @@ class RunDir:
         """meta.json as a dict; a damaged one (unreadable, not UTF-8 JSON, not an object)
         is one UsageError."""
         f, hint = self.path / META, "the run's meta.json is damaged; start a new run"
-        try:
-            meta = json.loads(f.read_text(encoding="utf-8"))
-        except OSError as e:
-            raise UsageError(f"{f}: cannot read it ({e.strerror or e})", hint) from None
-        except UnicodeDecodeError:
-            raise UsageError(f"{f}: cannot read it (not UTF-8 JSON)", hint) from None
-        except (ValueError, RecursionError) as e:  # JSONDecodeError, nested too deeply
-            raise UsageError(f"{f}: cannot read it ({e})", hint) from None
+        meta = read_json(f, hint)
         if not isinstance(meta, dict):
             raise UsageError(f"{f}: not a JSON object", hint)
         return meta
