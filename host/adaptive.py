@@ -22,10 +22,11 @@ How it decides:
 
 1. One Euler round first: every transition once (an Eulerian circuit of the
    complete state digraph, starting at the robot's state).
-2. Posterior: per transition and axis, Gaussian N(mean, s_L^2 / n) with a flat prior
-   on the mean; s_L is the noise std pooled over all transitions (a scaled
-   inverse-chi-square estimate that starts from ``noise_prior`` with
-   ``noise_prior_dof`` pseudo-degrees of freedom).
+2. Posterior: per transition and axis, Gaussian N(mean, sigma_L^2 / n) with a flat
+   prior on the mean, sigma_L^2 the noise variance pooled over all transitions, itself
+   unknown: scaled inverse chi-square, from ``noise_prior`` with ``noise_prior_dof``
+   pseudo-degrees of freedom and the pooled sum of squares. Each posterior sample draws
+   sigma_L^2 first, then the means given it (so each mean is Student-t).
 3. Confidence: Monte-Carlo samples of all mean matrices give each candidate gait's
    (the paper's) cost per sample, standing still included at cost 0; the
    confidence of a task is the fraction of samples in which the posterior-mean
@@ -34,12 +35,12 @@ How it decides:
    challenger is the best gait of a random posterior sample in which the leader lost
    (with ``epsilon``: lost by more than epsilon). The transitions that one gait uses and
    the other does not decide between them; a trial on transition a shrinks the variance
-   of the cost difference by sum_L w_L^2 s_L^2 (1/n_a - 1/(n_a + 1)). A transition both
-   gaits use still counts on an axis whose |J_L| is near its kink (J_L within a few
-   posterior sd of 0), where its noise moves the costs (``kink=1.0``, a weight; measured
-   on the bench it cuts the mean trials by a third). The policy runs the transition with
-   the largest shrinkage reachable from the current state, or a two-move chain (current
-   -> i -> j) when that gains more per move.
+   of the cost difference by sum_L w_L^2 s_L^2 (1/n_a - 1/(n_a + 1)), s_L^2 the pooled
+   estimate of sigma_L^2. A transition both gaits use still counts on an axis whose
+   |J_L| is near its kink (J_L within a few posterior sd of 0), where its noise moves the
+   costs (``kink=1.0``, a weight; measured on the bench it cuts the mean trials by a
+   third). The policy runs the transition with the largest shrinkage reachable from the
+   current state, or a two-move chain (current -> i -> j) when that gains more per move.
 5. Stop when every task's confidence reaches ``confidence`` (never before the Euler
    round is complete), or at ``max_trials``. The posterior is analysed every
    ``replan`` trials (4), so a stop can come up to 3 trials after it was earned. Give
@@ -47,79 +48,60 @@ How it decides:
    number of trials reaches the confidence, and the loop above would not end (measured:
    means 0, sigma 3, K = 4, confidence 0.27 after 5000 trials).
 
-Measured limits (bench: Table I I-shape, sigma = 3 per axis, 400 seeds, 3000-trial cap;
-``make bench``, module ``bench_adaptive``). The only close call is S_I1 (cost 15) against
-S_I2 = 00,10,11,01 (cost 14): their costs differ by the arcs 01->10 against 01->00->10,
-on x (the gap) and on y (|J_y| is far from its kink, so y noise counts in full), plus
-|J_theta|, whose true value is 0 for both (a kink: the shared arcs 10->11, 11->01 decide
-how much theta noise counts). Each trial on a differing arc so carries about 21-27
-units^2 of noise against a gap of 1, and reaching it costs moves (01->10 and
-01->00->10 both end at 10 and need a way back to 01). Figures:
+Measured (``make bench``, module ``bench_adaptive``: Table I I-shape, sigma = 3 per
+axis, 3000-trial cap). The only close call is S_I1 (cost 15) against S_I2 = 00,10,11,01
+(cost 14): their costs differ by the arcs 01->10 against 01->00->10, on x (the gap) and
+on y (|J_y| is far from its kink, so y noise counts in full), plus |J_theta|, whose true
+value is 0 for both (a kink: the shared arcs 10->11, 11->01 decide how much theta noise
+counts). Each trial on a differing arc so carries about 21-27 units^2 of noise against a
+gap of 1, and reaching it costs moves (01->10 and 01->00->10 both end at 10 and need a
+way back to 01). Figures (mean trials +- standard error):
 
-* default stop: 96.5% correct (96.7% of the runs that claimed 0.95), mean 628 trials,
-  median 280;
-* ``--epsilon 0.25``: 96.5% correct, mean 430, median 226, calibrated (96.5%);
-* ``--epsilon 0.5``: 93.5% correct, mean 297: a claim of 95% within 0.5 is right only
-  93.5% of the time here (optional stopping on a flat-prior posterior), so not calibrated;
-* between them (1200 seeds): ``--epsilon 0.3`` 95.2% +- 0.6 correct, mean 419 (95.5% of
-  claims right); ``--epsilon 0.4`` 94.4% +- 0.7, mean 364: the frontier passes right
-  by the goal without meeting it.
+* ``--epsilon 0.4``, 1200 seeds: 96.4% +- 0.5 correct, mean 388 +- 13 trials (median
+  208); 1199 runs claimed 0.95, 96.4% of them right. The issue's goal (>= 95% with <= 400
+  trials, calibrated) is met, narrowly on the trials: seeds 400-1599 gave 95.9% / 398
+  +- 13. Across 200 robots like Table I (each entry moved by N(0, 2^2)), 96.4% of the
+  195 claims are right (right: within 0.4 of that robot's best).
+* default stop (no epsilon), 400 seeds: 98.2% +- 0.7 correct, mean 659 +- 40 (median
+  326); across the 200 robots 98.9% of 185 claims right.
+* ``--epsilon 0.5``, 400 seeds: 95.5% +- 1.0, mean 320 +- 19; 0.45 (1200 seeds): 95.1%
+  / 358. Larger zones stop sooner and are right less often.
 
-Where the default's trials go: 36% of the runs pass 500 trials and use 83% of them (11 of
-400 reach the 3000 cap). They are right 97-99% of the time; at 1500 trials their estimated
-gap S_I1 - S_I2 is 0.1-0.2 against the true 1 (posterior sd ~0.46): unlucky random walks
-that a flat-prior stop at 0.95 follows until the estimate recovers.
+The noise variance sampled with the means (step 2) is what reaches the goal. With the
+plug-in pooled std in its place (the posterior until 2026-12), runs that stopped early
+were overconfident: at ``--epsilon 0.3`` (400 seeds) 16 of the 138 runs that stopped
+before 100 trials were wrong against 5 of the 262 after; with the true sigma = 3 in the
+std's place, 4 of 133. The estimate is low by chance in the runs that stop early, and
+the Gaussian posterior trusted it. With it: default 96.5% / 628 trials; ``--epsilon
+0.3`` 95.2% / 419 (1200 seeds) and 0.4 94.0% / 390 (800 seeds), short of the goal.
 
-Cutting that tail with a budget (``--max-trials``) does not reach the goal either. A run
-read at B trials is the run capped at B, since the policy up to B is the same. Runs still
-going at B are right less often at B than at their own end:
+The figures on Table I are below two lower bounds (``host.adaptive_bound``) for
+learners that must also be right elsewhere: 859 trials for one right >= 95% on every
+robot (Garivier and Kaufmann; x and y of the three decisive arcs only), and 516 for
+one right >= 95% on Table I and on lambda, Table I with the decisive means moved by 0.24
+at most so that S_I2 beats S_I1 by 1 (``walk_bound``: it counts the walk, moves to
+reach a transition being trials, and the theta kink; numpy 2.4, scipy 1.17). The
+learner is right on lambda only 72.5% of the time at ``--epsilon 0.4`` (76.0% with the
+default stop), which the change of measure allows: its Table I figures lean on a bias
+towards S_I1. The estimated |J_L| near 0 is too large (noise only adds to |J|), more so
+for gaits of more transitions, so the estimated cost(S_I1) - cost(S_I2) is biased up;
+on Table I that points at the right answer, on lambda at the wrong one. The claims are
+calibrated on Table I and across robots like it (the rows above), not on every robot.
 
-* default stop (400 seeds): B = 800 gives 91.5% right with a mean of 381 trials;
-  B = 1500 gives 95.2% with 518;
-* ``--epsilon 0.25`` (1200 seeds): B = 1000 gives 93.8% with 378; B = 1500 gives 95.5%
-  with 424;
-* ``--epsilon 0.2`` (400 seeds): B = 1200 gives 95.0% with 396. On the same seeds,
-  ``--epsilon 0.25`` with B = 1500 gave 95.8% with 396, against 95.3% with 438 on the
-  800 seeds after them.
-
-Every budget's claims of 0.95 stay right 95-97% of the time, since runs stopped by the
-budget claim less. The bench prints these with their standard errors (400 seeds:
-about ±1% correct and ±20 trials), which is why the 1200-seed figures above are the
-ones to go by.
-
-The issue's goal (>= 95% correct with <= 400 trials, calibrated) is therefore not met:
-the nearest calibrated point is --epsilon 0.25 at 430. It is below what a learner that
-is right >= 95% on every robot can do on this one: ``host.adaptive_bound`` (Garivier and
-Kaufmann's bound, x and y of the three decisive arcs only) gives E[trials] >= 859 here.
-It is also below what a learner right >= 95% on Table I and on a single robot next to it
-can do: ``walk_bound`` counts the walk (moves to reach a transition are trials) and the
-theta kink, and finds lambda, Table I with the decisive means moved by 0.24 at most so
-that S_I2 beats S_I1 by 1, for which E[trials] >= 516 on Table I (numpy 2.4, scipy
-1.17; 524 on an earlier install, whose SLSQP search ended at another lambda: the bound
-holds for whichever it returns). Run on lambda (200 seeds), the learner is right 76.5%
-of the time (default; its claims of 0.95 75.4%), 72.0% with --epsilon 0.25 (71.0%); on
-the earlier lambda 83.5% (78.8%) and 70.5%: its figures on Table I lean on a bias
-towards S_I1. The
-estimated |J_L| near 0 is too large (noise only adds to |J|), more so for gaits of more
-transitions: the estimate of cost(S_I1) - cost(S_I2) is off by +1.3, +0.7, +0.4 at 6, 25,
-100 trials per arc on lambda (true gap -1) and by +0.5, +0.15, +0.06 on Table I (true +1),
-so on Table I it points at the right answer and on lambda at the wrong one. The claims
-are calibrated on Table I and across robots like it, not on every robot.
-A Bayesian stop goes below those bounds on a robot only by being wrong more often on
-others (the bench checks calibration across 200 robots like Table I: 97.4% of the 192
-runs that claimed 0.95 were right, mean 361 trials, median 98). Tried, within the noise of 400
-seeds (±0.9-1.2% correct, ±30 trials): allocating by tracking the circulation that
-minimises the delta-method variance of every challenger (worse, 941 on 40 seeds), a
-delta-method gain, kink weights 0.5 and 2, replanning every trial (fewer trials, but
-94.5% correct), a Student-t posterior, a 100-trial burn-in, a geometric schedule of
-stop checks, the most probable gait as the leader (97.3% / 463). Per-transition
-noise variances (each transition's own sum of squares plus the pooled variance with
-4 or 16 pseudo-degrees of freedom), for robots whose transitions differ in noise like
-the emulator's: on the bench's equal noise 97.5% / 707 and 96.8% / 693 trials against
-96.5% / 628 pooled (400 seeds); on the emulator's i-shape (translate+x, default stop) no
-claim within 240 trials either way, and the midline-S rotate tasks stayed unclaimed.
-Only the differing arcs (returns 10->01) never reach 0.95: gaits through a shared arc
-sampled once (e.g. 00,10,11 through 10->11) stay plausible.
+Cutting the long runs with a budget (``--max-trials``; a run read at B trials is the run
+capped at B) buys no better point: at ``--epsilon 0.4``, B = 800 gives 92.9% right with
+317 trials and B = 1500 95.8% with 372; runs still going at B are right less often there
+than at their own end. Tried and left out, within the noise or worse: the most probable
+gait as the leader (with the sampled variance, 93.8% / 371 at ``--epsilon 0.4``, 1200
+seeds), kink weight 0.5 (95.8% / 386 against 95.9% / 398 on the same seeds) and 2,
+replanning every 2 trials (94.4% / 359) or every trial, allocation by tracking the
+circulation that minimises the delta-method variance of every challenger (941 trials on
+40 seeds), a delta-method gain, a 100-trial burn-in, a geometric schedule of stop checks,
+and per-transition noise variances (each transition's own sum of squares plus the pooled
+variance with 4 or 16 pseudo-degrees of freedom; more trials on the bench's equal
+noise, and on the emulator's i-shape no claim within 240 trials either way).
+Spending trials on the differing arcs alone (and the returns 10->01) never reaches 0.95:
+gaits through a shared arc sampled once (e.g. 00,10,11 through 10->11) stay plausible.
 """
 
 from __future__ import annotations
@@ -247,8 +229,15 @@ class AdaptivePolicy:
         return np.argsort(-ucb)[:CANDIDATES_MAX]
 
     def _sample(self, s: int) -> np.ndarray:
-        sd = self._posterior_sd()
-        return self.mean[None] + sd[None] * self.rng.standard_normal((s, 3, len(self.n)))
+        """s samples (s, 3, A) of the mean matrices from the joint posterior: per sample
+        and axis a pooled noise variance (scaled inverse chi-square, nu = noise_prior_dof
+        + the pooled dof), then the means given it. Not the plug-in std: with few trials
+        it is often low, and claims made early then came true less often (measured in
+        the module docstring)."""
+        nu = self.noise_dof + float(np.maximum(self.n - 1, 0).sum())
+        var = nu * self.noise_std()[None, :] ** 2 / self.rng.chisquare(nu, size=(s, 3))
+        sd = np.sqrt(var[:, :, None] / np.maximum(self.n, 1)[None, None, :])
+        return self.mean[None] + sd * self.rng.standard_normal((s, 3, len(self.n)))
 
     def _leader(self, task: Task, cand: np.ndarray) -> int:
         c = self._costs(task, self.mean[None], cand)[0]

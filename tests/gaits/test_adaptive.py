@@ -63,6 +63,22 @@ def test_epsilon_stops_sooner_with_a_gait_within_epsilon() -> None:
     assert np.mean(with_eps) < np.mean(without)
 
 
+def test_posterior_samples_carry_the_noise_variances_uncertainty() -> None:
+    """Each mean's posterior is Student-t: the pooled noise variance is drawn per sample
+    (nu = prior dof + pooled dof), so the spread is nu / (nu - 2) times the plug-in one.
+    With the plug-in std the ratio is 1, and early claims were overconfident."""
+    pol = AdaptivePolicy(["00", "01", "10", "11"], ("translate+x",), seed=1)
+    rng = np.random.default_rng(0)
+    for _ in range(2):  # every transition twice: 12 pooled degrees of freedom
+        for a in range(12):
+            pol.observe(int(pol.arc_i[a]), int(pol.arc_j[a]), *rng.normal(0, 3, 3))
+    nu = pol.noise_dof + 12
+    plug_in = pol._posterior_sd() ** 2  # (3, A)
+    spread = pol._sample(200_000).var(axis=0)
+    ratio = float((spread / plug_in).mean())
+    assert ratio == pytest.approx(nu / (nu - 2), rel=0.02)  # 1.18 here, against 1
+
+
 def test_string_states_and_outputs() -> None:
     r = paper_rewards("i-shape")
     pol = AdaptivePolicy(r.states, ("translate+x", "rotate+"), confidence=0.9, seed=1)
