@@ -73,7 +73,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"this ({DEFAULT_CONFIDENCE})")
     p.add_argument("--epsilon", type=float, default=None,
                    help="with --adaptive: stop when P(the chosen gait is within E of the "
-                   "best) reaches --confidence (E in reward units per gait cycle, e.g. 0.25)")
+                   "best) reaches --confidence (E in reward units per gait cycle; e.g. 0.4: "
+                   "on Table I with noise sd 3, right 96%% of the time in ~390 trials, "
+                   "make bench)")
     p.add_argument("--tasks", default=DEFAULT_TASKS, help=f"with --adaptive ({DEFAULT_TASKS})")
     p.add_argument("--max-trials", type=int, default=None,
                    help="with --adaptive: budget of transitions, moves to reach one "

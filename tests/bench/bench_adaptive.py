@@ -22,13 +22,17 @@ from host.adaptive import AdaptivePolicy
 from host.adaptive_bound import kl_floor, lower_bound, walk_bound
 from host.gaits import optimize
 from host.gaits.circuits import circuits
+from host.gaits.heuristic import circuit_cost
+from host.gaits.tasks import get_task
 from host.rewards import Rewards
 from host.synthetic import SyntheticRobot, paper_rewards
 
 SEEDS = 400
 ALT_SEEDS = 200  # runs on the alternative robot lambda
 MAX_TRIALS = 3000
-EPSILONS = (None, 0.25, 0.5)  # the default stop, and two indifference zones
+# the default stop, and two indifference zones (--epsilon), with their seeds: the goal's
+# setting on 1200, since 400 seeds leave about +-1% correct and +-20 trials
+SETTINGS = ((None, SEEDS), (0.4, 3 * SEEDS), (0.5, SEEDS))
 SIGMA = 3.0
 S_I1 = ("01", "10", "11")
 S_I2 = ("00", "10", "11", "01")  # the runner-up, best on lambda
@@ -103,36 +107,50 @@ def _robot(seed: int) -> Rewards:
     return Rewards(r.mechanisms, r.behaviours, list(r.states), T)
 
 
-def _robot_one(seed: int) -> tuple[bool, int, float]:
+def _robot_one(job: tuple[int, float | None]) -> tuple[bool, int, float]:
+    """One run on robot `seed`; right means the gait named is the best (with epsilon:
+    within epsilon of the best, what the stop claims)."""
+    seed, epsilon = job
     r = _robot(seed)
-    truth = optimize(r, "translate+x", top=1, method="enumerate").best.states
+    res = optimize(r, "translate+x", top=1, method="enumerate")
     robot = SyntheticRobot(r, SIGMA, seed=seed, start=0)
-    pol = AdaptivePolicy(r.states, ("translate+x",), confidence=0.95, seed=seed,
-                         max_trials=MAX_TRIALS)
+    pol = AdaptivePolicy(r.states, ("translate+x",), confidence=0.95, epsilon=epsilon,
+                         seed=seed, max_trials=MAX_TRIALS)
     while not pol.done():
         i, j = pol.next_transition(robot.state)
         _, _, d = robot.move(j)
         pol.observe(i, j, *d)
-    return (list(pol.best()["translate+x"]) == list(truth), pol.trials,
-            pol.confidence()["translate+x"])
+    named = pol.best()["translate+x"]
+    if epsilon is None:
+        right = list(named) == list(res.best.states)
+    else:
+        t = get_task("translate+x")
+        T = np.stack([np.asarray(r.T[a], dtype=float) for a in ("Tx", "Ty", "Ttheta")])
+        cost = circuit_cost(T, t.a_vec, t.b_vec, [r.states.index(x) for x in named]) \
+            if named else 0.0
+        right = cost >= res.best.cost - epsilon - 1e-9
+    return right, pol.trials, pol.confidence()["translate+x"]
 
 
-def _robot_rows(ex: ProcessPoolExecutor) -> list[tuple[str, str, str]]:
-    out = list(ex.map(_robot_one, range(ROBOTS), chunksize=10))
+
+def _robot_rows(ex: ProcessPoolExecutor, epsilon: float | None
+                ) -> list[tuple[str, str, str]]:
+    out = list(ex.map(_robot_one, [(s, epsilon) for s in range(ROBOTS)], chunksize=10))
     right = np.array([o[0] for o in out])
     trials = np.array([o[1] for o in out])
     claimed = np.array([o[2] for o in out]) >= 0.95
     calib = right[claimed].mean() if claimed.any() else float("nan")
+    stop = "default stop" if epsilon is None else f"--epsilon {epsilon:g}, right = within it"
     return [(f"  across {ROBOTS} robots (Table I + N(0, {ROBOT_SPREAD:g}^2) per entry), "
-             "default stop",
+             + stop,
              f"{claimed.sum()} claimed >= 95%, {calib:.1%} of them right; {right.mean():.1%} "
              f"right overall, mean {trials.mean():.0f} trials (median {np.median(trials):.0f})",
              "goal: >= 95% right when it claims 95%")]
 
 
-def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
+def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None, seeds: int,
                    rate: float) -> list[tuple[str, str, str]]:
-    out = list(ex.map(_adaptive_one, [(s, epsilon, False) for s in range(SEEDS)],
+    out = list(ex.map(_adaptive_one, [(s, epsilon, False) for s in range(seeds)],
                       chunksize=10))
     right = np.array([o[0] for o in out])
     trials = np.array([o[1] for o in out])
@@ -144,7 +162,7 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None,
     right_b, sure_b, used_b = budget[CLI_BUDGET]
     opt = "--confidence 0.95" + (f" --epsilon {epsilon:g}" if epsilon is not None else "")
     return [
-        (f"adaptive ({opt}), {SEEDS} seeds",
+        (f"adaptive ({opt}), {seeds} seeds",
          f"{right.mean():.1%} ± {_se(right):.1%} correct, mean {trials.mean():.0f} ± "
          f"{_se(trials):.0f} trials (median {np.median(trials):.0f}, max {trials.max()})",
          "goal >= 95% with <= 400 trials; plain top-two TS: 470-570"),
@@ -215,8 +233,8 @@ def run() -> list[tuple[str, str, str]]:
                  "wrong more often on lambda"))
     workers = min(2, os.cpu_count() or 1)
     with ProcessPoolExecutor(workers) as ex:
-        for eps in EPSILONS:
-            rows += _adaptive_rows(ex, eps, rate)
-            if eps is None:
-                rows += _robot_rows(ex)
+        for eps, seeds in SETTINGS:
+            rows += _adaptive_rows(ex, eps, seeds, rate)
+            if eps is None or eps == 0.4:
+                rows += _robot_rows(ex, eps)
     return rows
