@@ -30,9 +30,10 @@ from host.synthetic import SyntheticRobot, paper_rewards
 SEEDS = 400
 ALT_SEEDS = 200  # runs on the alternative robot lambda
 MAX_TRIALS = 3000
+GOAL_EPSILON = 0.4  # the indifference zone that reaches the goal
 # the default stop, and two indifference zones (--epsilon), with their seeds: the goal's
 # setting on 1200, since 400 seeds leave about +-1% correct and +-20 trials
-SETTINGS = ((None, SEEDS), (0.4, 3 * SEEDS), (0.5, SEEDS))
+SETTINGS = ((None, SEEDS), (GOAL_EPSILON, 3 * SEEDS), (0.5, SEEDS))
 SIGMA = 3.0
 S_I1 = ("01", "10", "11")
 S_I2 = ("00", "10", "11", "01")  # the runner-up, best on lambda
@@ -130,7 +131,6 @@ def _robot_one(job: tuple[int, float | None]) -> tuple[bool, int, float]:
             if named else 0.0
         right = cost >= res.best.cost - epsilon - 1e-9
     return right, pol.trials, pol.confidence()["translate+x"]
-
 
 
 def _robot_rows(ex: ProcessPoolExecutor, epsilon: float | None
@@ -235,6 +235,6 @@ def run() -> list[tuple[str, str, str]]:
     with ProcessPoolExecutor(workers) as ex:
         for eps, seeds in SETTINGS:
             rows += _adaptive_rows(ex, eps, seeds, rate)
-            if eps is None or eps == 0.4:
+            if eps is None or eps == GOAL_EPSILON:
                 rows += _robot_rows(ex, eps)
     return rows
