@@ -106,6 +106,15 @@ class SimParams(C.Structure):
         ("watchdog_ms", C.c_double),
         ("brownout_ms", C.c_double),
         ("apply_factory_defaults", C.c_int),
+        # in-plane compliance
+        ("body_ei_plan_nmm2", C.c_double),
+        # trial-to-trial variation
+        ("spread", C.c_double),
+        ("mu_seat_var", C.c_double),
+        ("psi_star_jitter_deg", C.c_double),
+        ("channel_mu_var", C.c_double),
+        ("channel_mu_len_mm", C.c_double),
+        ("backlash_deg", C.c_double),
     ]
 
 

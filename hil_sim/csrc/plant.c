@@ -84,6 +84,16 @@ void plant_default_params(sim_params_t *p)
     p->watchdog_ms = 100.0;
     p->brownout_ms = 50.0;
     p->apply_factory_defaults = 1;
+    /* in-plane stiffness: the 60 mm wide web bends in plan view (w/t)^2 ~ 100x stiffer
+     * than in side view (hil_sim/README.md, Physics) */
+    p->body_ei_plan_nmm2 = 3.0e5;
+    /* trial-to-trial variation (plant_vary.c, sources in hil_sim/README.md) */
+    p->spread = 1.0;
+    p->mu_seat_var = 0.10;
+    p->psi_star_jitter_deg = 1.5;
+    p->channel_mu_var = 0.20;
+    p->channel_mu_len_mm = 2.0;
+    p->backlash_deg = 0.0;
 }
 
 static bool in_range(double v, double lo, double hi) { return v >= lo && v <= hi; }
@@ -102,7 +112,11 @@ int plant_check_params(const sim_params_t *p)
               p->mass_capsule_kg > 0 && p->grad_tension_n > 0 &&
               in_range(p->mu_var, 0, 0.5) && p->mu_var_len_mm > 0 && p->accel_noise_g >= 0 &&
               p->i2c_hz >= 1e3 && p->baud >= 1200 && p->watchdog_ms >= 1 &&
-              p->brownout_ms >= 1 && p->accel_mount_err_deg >= 0;
+              p->brownout_ms >= 1 && p->accel_mount_err_deg >= 0 &&
+              in_range(p->body_ei_plan_nmm2, 1e3, 1e8) && in_range(p->spread, 0, 5) &&
+              in_range(p->mu_seat_var, 0, 0.5) && in_range(p->psi_star_jitter_deg, 0, 10) &&
+              in_range(p->channel_mu_var, 0, 0.5) && p->channel_mu_len_mm > 0 &&
+              in_range(p->backlash_deg, 0, 10);
     for (int m = 0; m < SIM_MECHS && ok; m++)
         ok = (p->mech_type[m] == 0 || p->mech_type[m] == 1) &&
              (p->preferred_dir[m] == 0 || p->preferred_dir[m] == 1) &&

@@ -120,6 +120,18 @@ typedef struct {
     double brownout_ms;        /* how long an injected brownout holds the MCU in reset, ms */
     int apply_factory_defaults;/* 1: after every app_init, app_set_param mech_type, psi_star,
                                   preferred_dir, tendon_travel from this struct */
+    /* --- in-plane (plan-view) compliance of the body: the tendon path's lateral offset
+       bends the body in plan view (plant_plan.c) */
+    double body_ei_plan_nmm2;  /* in-plane bending stiffness E*I_z of the body, N mm^2 */
+    /* --- trial-to-trial variation (plant_vary.c); every one is scaled by `spread` */
+    double spread;             /* 0 = deterministic plant, 1 = the default variation */
+    double mu_seat_var;        /* relative std of a contact's friction each time it re-seats
+                                  (material change / landing on a new spot), 0..0.5 */
+    double psi_star_jitter_deg;/* std of the capsule's effective critical angle per crossing,
+                                  deg (edge micro-geometry, pad compliance) */
+    double channel_mu_var;     /* relative std of the channel friction along the tendon, 0..0.5 */
+    double channel_mu_len_mm;  /* correlation length of that along the tendon's travel, mm */
+    double backlash_deg;       /* gearhead backlash at its output, deg (dead band on reversal) */
 } sim_params_t;
 
 /* ------------------------------------------------------------------ ground truth */
