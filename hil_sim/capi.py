@@ -84,7 +84,7 @@ class SimParams(C.Structure):
         ("motor_offset_mm", C.c_double),
         # lateral normal-force gradient
         ("grad_d_zero_mm", C.c_double),
-        ("grad_per_mm", C.c_double),
+        ("grad_extreme", C.c_double),
         ("grad_tension_n", C.c_double),
         # friction mechanisms
         ("mech_type", _I2),
@@ -95,6 +95,9 @@ class SimParams(C.Structure):
         ("surface", C.c_int),
         ("mu", C.c_double * SIM_MAT_COUNT),
         ("mu_lateral_df", C.c_double),
+        ("mu_lat_ratio", _D2),
+        ("mu_nap_ratio", C.c_double),
+        ("nap_dir_deg", C.c_double),
         ("mu_var", C.c_double),
         ("mu_var_len_mm", C.c_double),
         # sensors

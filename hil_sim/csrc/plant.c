@@ -57,7 +57,7 @@ void plant_default_params(sim_params_t *p)
     p->mass_capsule_kg = 0.025;
     p->motor_offset_mm = 0.0;
     p->grad_d_zero_mm = 37.0;
-    p->grad_per_mm = 0.02;
+    p->grad_extreme = 1.0;
     p->grad_tension_n = 4.0;
     for (int m = 0; m < SIM_MECHS; m++) {
         p->mech_type[m] = SIM_MECH_VIRTUAL_GRIP;
@@ -75,6 +75,10 @@ void plant_default_params(sim_params_t *p)
     p->mu[SIM_MAT_ROLLER_FREE] = 0.04;
     p->mu[SIM_MAT_ROLLER_LOCKED] = 0.60;
     p->mu_lateral_df = 0.50;
+    p->mu_lat_ratio[0] = 1.0;
+    p->mu_lat_ratio[1] = 0.5;
+    p->mu_nap_ratio = 1.0;
+    p->nap_dir_deg = 0.0;
     p->mu_var = 0.03;
     p->mu_var_len_mm = 30.0;
     p->accel_noise_g = 0.004;
@@ -89,7 +93,7 @@ void plant_default_params(sim_params_t *p)
     p->body_ei_plan_nmm2 = 3.0e5;
     /* trial-to-trial variation (plant_vary.c, sources in hil_sim/README.md) */
     p->spread = 1.0;
-    p->mu_seat_var = 0.10;
+    p->mu_seat_var = 0.04;
     p->psi_star_jitter_deg = 1.5;
     p->channel_mu_var = 0.20;
     p->channel_mu_len_mm = 2.0;
@@ -122,7 +126,9 @@ int plant_check_params(const sim_params_t *p)
              (p->preferred_dir[m] == 0 || p->preferred_dir[m] == 1) &&
              in_range(p->psi_star_deg[m], -45, 60) && in_range(p->tendon_travel_mm[m], 0.5, 40);
     for (int i = 0; i < SIM_MAT_COUNT && ok; i++) ok = in_range(p->mu[i], 0, 3);
-    ok = ok && in_range(p->mu_lateral_df, 0, 3);
+    ok = ok && in_range(p->mu_lateral_df, 0, 3) && in_range(p->mu_lat_ratio[0], 0.1, 2) &&
+         in_range(p->mu_lat_ratio[1], 0.1, 2) && in_range(p->grad_extreme, 0, 3) &&
+         in_range(p->mu_nap_ratio, 0.2, 1) && in_range(p->nap_dir_deg, -360, 360);
     return ok ? SIM_OK : SIM_E_ARG;
 }
 
@@ -166,6 +172,7 @@ void plant_init(plant_t *pl, const sim_params_t *p, uint64_t seed)
         pl->tip_x_prev[m][0] = pl->tip_x_prev[m][1] = tx;
     }
     pl->qhat[0][0] = pl->qhat[1][0] = 0.0;
+    plant_vary_init(pl);
 }
 
 void plant_encoder_reset(plant_t *pl)
@@ -175,12 +182,19 @@ void plant_encoder_reset(plant_t *pl)
     }
 }
 
+/* virtual grip: the soft pad (M1) touches while psi is below the capsule's critical
+ * angle, the hard edge (M2) above it; each crossing happens at its own angle and
+ * re-seats the contact (plant_vary.c) */
 static void update_materials(plant_t *pl)
 {
     for (int m = 0; m < SIM_MECHS; m++) {
         if (pl->p.mech_type[m] != SIM_MECH_VIRTUAL_GRIP) continue;
-        double star = pl->p.psi_star_deg[m] * DEG_TO_RAD;
-        pl->material[m] = pl->psi[m] <= star ? SIM_MAT_SOFT : SIM_MAT_HARD;
+        bool soft = pl->material[m] == SIM_MAT_SOFT;
+        bool cross = soft ? pl->psi[m] > pl->psi_thr[m] : pl->psi[m] < pl->psi_thr[m];
+        if (!cross) continue;
+        pl->material[m] = soft ? SIM_MAT_HARD : SIM_MAT_SOFT;
+        pl->seat[m] = plant_seat_draw(pl);
+        pl->psi_thr[m] = plant_psi_threshold(pl, m, !soft);
     }
 }
 
@@ -215,7 +229,8 @@ void plant_step(plant_t *pl, const plant_drive_t *drv)
         plant_motor_step(pl, drv, m);
         plant_encoder_step(pl, m);
     }
-    double old_chord = pl->chord;
+    double old_shape[3] = {pl->chord, pl->plan_dy, pl->plan_dphi};
+    for (int m = 0; m < SIM_MECHS; m++) plant_vary_stroke(pl, m);
     plant_tendon_body_step(pl);
     if (pl->ticks == 0 || fabs(pl->s_mm[0] - pl->s_shaped[0]) > 1e-7 ||
         fabs(pl->s_mm[1] - pl->s_shaped[1]) > 1e-7) {
@@ -223,9 +238,11 @@ void plant_step(plant_t *pl, const plant_drive_t *drv)
         pl->s_shaped[0] = pl->s_mm[0];
         pl->s_shaped[1] = pl->s_mm[1];
     }
+    plant_plan_step(pl);
     update_materials(pl);
     plant_contact_gradients(pl);
-    plant_contact_step(pl, pl->chord - old_chord);
+    double rel[3] = {pl->chord - old_shape[0], pl->plan_dy - old_shape[1], pl->plan_dphi - old_shape[2]};
+    plant_contact_step(pl, rel);
     accel_step(pl);
     pl->ticks++;
 }
@@ -254,13 +271,15 @@ void plant_truth(const plant_t *pl, sim_truth_t *t)
     double ct = cos(pl->theta), st = sin(pl->theta);
     t->x_mm = pl->x;
     t->y_mm = pl->y;
-    t->theta_deg = pl->theta / DEG_TO_RAD;
-    t->chord_mm = pl->chord;
+    /* the heading is the rear -> front direction of the contacts */
+    t->theta_deg = (pl->theta + atan2(pl->plan_dy, pl->chord)) / DEG_TO_RAD;
+    t->chord_mm = hypot(pl->chord, pl->plan_dy);
     for (int m = 0; m < SIM_MECHS; m++) {
         double sx = m == 0 ? -1.0 : 1.0;
         const plant_motor_t *mo = &pl->motor[m];
-        t->end_x_mm[m] = pl->x + ct * sx * 0.5 * pl->chord;
-        t->end_y_mm[m] = pl->y + st * sx * 0.5 * pl->chord;
+        double tx = sx * 0.5 * pl->chord, ty = sx * 0.5 * pl->plan_dy;
+        t->end_x_mm[m] = pl->x + ct * tx - st * ty;
+        t->end_y_mm[m] = pl->y + st * tx + ct * ty;
         t->psi_deg[m] = pl->psi[m] / DEG_TO_RAD;
         t->pull_mm[m] = pl->wound_mm[m];
         t->tension_n[m] = pl->tension_a[m];
@@ -271,7 +290,7 @@ void plant_truth(const plant_t *pl, sim_truth_t *t)
         t->material[m] = pl->material[m];
         t->slipping[m] = pl->slipping[m];
         t->normal_n[m] = pl->normal[m];
-        t->cop_mm[m] = pl->alpha[m] * pl->p.body_width_mm / 6.0;
+        t->cop_mm[m] = pl->ecc[m];
     }
 }
 

@@ -72,6 +72,17 @@ typedef struct {
     double tip_x_prev[SIM_MECHS][2]; /* capsule position and velocity along robot x (lagged) */
     double acc_lp[SIM_MECHS];      /* its acceleration, mm/s^2 */
     double mount_pitch[SIM_MECHS], mount_roll[SIM_MECHS];
+    /* plan view (plant_plan.c): the front contact relative to the rear one, in the frame
+     * of the body's midpoint: lateral shear and relative yaw from in-plane bending */
+    double plan_dy, plan_dphi;     /* mm, rad */
+    double pending_rel[3];         /* relative motion too small to solve yet (dc, dy, dphi) */
+    double ecc[SIM_MECHS];         /* lateral centre of pressure of each contact, mm */
+    /* trial-to-trial variation (plant_vary.c) */
+    prng_t vrng;                   /* its own generator: the other draws stay as they were */
+    double seat[SIM_MECHS];        /* friction factor of each contact since it last re-seated */
+    double psi_thr[SIM_MECHS];     /* effective critical angle of the next crossing, rad */
+    double chan_off[SIM_MECHS];    /* where this stroke's channel-friction field starts, mm */
+    int stroke_dir[SIM_MECHS];     /* +1 winding, -1 releasing, 0 not yet moved */
     uint64_t ticks;
 } plant_t;
 

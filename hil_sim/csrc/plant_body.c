@@ -22,7 +22,7 @@ enum { TENDON_SLACK = 0, TENDON_STICK, TENDON_WIND, TENDON_RELEASE };
 static double capstan_gain(const plant_t *pl, int m)
 {
     double bend = pl->s_mm[m] / pl->p.tendon_offset_mm; /* side-view wrap, rad */
-    return exp(pl->p.channel_mu * (pl->beta_plan + bend));
+    return exp(plant_channel_mu(pl, m) * (pl->beta_plan + bend));
 }
 
 /* implicit Euler step of the viscoelastic body, K (s' + r (s' - s)) = T, with each

@@ -9,7 +9,8 @@
 
 double plant_surface_factor(const plant_t *pl, double x_mm, double y_mm)
 {
-    if (pl->p.mu_var <= 0.0) return 1.0;
+    double var = pl->p.mu_var * pl->p.spread;
+    if (var <= 0.0) return 1.0;
     double gx = x_mm / pl->p.mu_var_len_mm, gy = y_mm / pl->p.mu_var_len_mm;
     double fx = floor(gx), fy = floor(gy), tx = gx - fx, ty = gy - fy;
     int64_t ix = (int64_t)fx, iy = (int64_t)fy;
@@ -22,26 +23,70 @@ double plant_surface_factor(const plant_t *pl, double x_mm, double y_mm)
     tx = tx * tx * (3 - 2 * tx);
     ty = ty * ty * (3 - 2 * ty);
     double val = (v[0] * (1 - tx) + v[1] * tx) * (1 - ty) + (v[2] * (1 - tx) + v[3] * tx) * ty;
-    double m = 1.0 + pl->p.mu_var * val;
+    double m = 1.0 + var * val;
     return m < 0.3 ? 0.3 : m;
 }
 
-/* lateral pressure slope: the static-stress gradient, whose sign and size follow
- * (d - d_zero) and grow linearly with the tendon tension where the tendon leaves the
+/* lateral pressure slope: the static-stress gradient, whose sign follows (d - d_zero)
+ * and whose size is the same at the two extreme designs (paper, Actuator Design: the
+ * simple S and the I "have a similar effect on deformation but in opposite
+ * directions"); it grows linearly with the tendon tension where the tendon leaves the
  * capsule (motor side, so the capstan makes it larger while winding than while
- * releasing); |alpha| = 1 is one edge of the contact lifting off. The two ends are
- * images under the robot's 180-degree symmetry: opposite sign. */
+ * releasing). alpha is the slope of a full-width linear pressure (alpha = 1: one edge
+ * just unloaded); the centre of pressure is alpha w / 6. Beyond alpha = 1 the pad's edge
+ * lifts: the pressure on the compliant pad (a Winkler foundation) stays linear over the
+ * part still in contact, a triangle from the loaded edge whose centroid carries the
+ * moment, so the centre of pressure keeps moving out toward that edge (at most 0.45 w
+ * here, where the contact is a 15 % strip). The two ends are images under the robot's
+ * 180-degree symmetry: opposite sign. */
+static double grad_of_design(const sim_params_t *p)
+{
+    /* zero at d_zero, grad_extreme at the two extreme designs (attachment exit_edge off
+     * either edge: the simple S and the I path), linear in d on each side */
+    double d0 = p->grad_d_zero_mm, d = p->d_mm;
+    double ext = d < d0 ? p->exit_edge_mm : p->body_width_mm - p->exit_edge_mm;
+    double span = fabs(ext - d0) > 1e-9 ? ext - d0 : 1e-9;
+    return (d < d0 ? -1.0 : 1.0) * p->grad_extreme * (d - d0) / span;
+}
+
 void plant_contact_gradients(plant_t *pl)
 {
     const sim_params_t *p = &pl->p;
     for (int m = 0; m < SIM_MECHS; m++) {
         double t = pl->tension_m[m];
         /* linear in the load, as the linear-elastic static analysis it comes from */
-        double a = p->grad_per_mm * (p->d_mm - p->grad_d_zero_mm) * t / p->grad_tension_n;
+        double a = grad_of_design(p) * t / p->grad_tension_n;
         a += 6.0 * p->mass_capsule_kg * G_N_PER_KG * p->motor_offset_mm /
              (pl->normal[m] * p->body_width_mm);
         a *= (m == 0) ? 1.0 : -1.0;
-        pl->alpha[m] = a > 1.0 ? 1.0 : (a < -1.0 ? -1.0 : a);
+        pl->alpha[m] = a > 2.7 ? 2.7 : (a < -2.7 ? -2.7 : a);
+        pl->ecc[m] = pl->alpha[m] * p->body_width_mm / 6.0;
+    }
+}
+
+/* normal force of each of the n elements across the width w for the load N at lateral
+ * eccentricity e: the linear (|e| <= w/6) or lifted (triangle) pressure integrated over
+ * each element exactly */
+static void patch_loads(double N, double e, double w, double out[PLANT_CONTACT_ELEMS])
+{
+    double lo = -0.5 * w, dw = w / PLANT_CONTACT_ELEMS;
+    double ae = fabs(e), sg = e >= 0 ? 1.0 : -1.0;
+    for (int k = 0; k < PLANT_CONTACT_ELEMS; k++) {
+        double y0 = lo + k * dw, y1 = y0 + dw;
+        if (ae <= w / 6.0) {
+            /* p(y) = N/w (1 + 12 e y / w^2) */
+            double f = (y1 - y0) + 6.0 * e * (y1 * y1 - y0 * y0) / (w * w);
+            out[k] = N / w * f;
+            continue;
+        }
+        /* contact over b = 3 (w/2 - |e|) from the loaded edge; p falls linearly to 0 */
+        double b = 3.0 * (0.5 * w - ae);
+        /* distance from the loaded edge of the element's ends */
+        double u0 = sg > 0 ? 0.5 * w - y1 : y0 + 0.5 * w, u1 = u0 + dw;
+        if (u0 >= b) { out[k] = 0.0; continue; }
+        if (u1 > b) u1 = b;
+        /* p(u) = 2N/b (1 - u/b) */
+        out[k] = 2.0 * N / b * ((u1 - u0) - (u1 * u1 - u0 * u0) / (2.0 * b));
     }
 }
 
@@ -60,32 +105,52 @@ typedef struct {
     double pw[2][PLANT_CONTACT_ELEMS];   /* normal force of each element, N */
     double mu_plus[2], mu_minus[2], mu_lat[2]; /* per end, by direction of dx in robot x */
     double fk[2][PLANT_CONTACT_ELEMS];   /* the floor's friction factor under each element */
-    double half_c, dc;
+    double imp_x[2], imp_y[2], imp_w[2];  /* each end's imposed motion (body deformation) */
+    double tip_x[2], tip_y[2];           /* each contact's tip in the frame, mm */
+    double half_c;
+    double nap, nap_x, nap_y;            /* directional part of the floor's friction, and the
+                                            nap's direction in the robot frame */
     double eps;
 } contact_problem_t;
 
-static void setup_contacts(plant_t *pl, contact_problem_t *cp, double dc)
+static void setup_contacts(plant_t *pl, contact_problem_t *cp, const double rel[3])
 {
     const sim_params_t *p = &pl->p;
     double w = p->body_width_mm, ct = cos(pl->theta), st = sin(pl->theta);
     cp->half_c = 0.5 * pl->chord;
-    cp->dc = dc;
     cp->eps = 1e-5;
+    /* a pile floor resists sliding against its nap more than with it: mu (1 - n cos),
+     * n = (1 - r) / (1 + r), r = with / against. That is |v| minus a linear term in v, so
+     * the dissipation stays convex. */
+    cp->nap = (1.0 - p->mu_nap_ratio) / (1.0 + p->mu_nap_ratio);
+    double nd = p->nap_dir_deg * DEG_TO_RAD - pl->theta;
+    cp->nap_x = cos(nd);
+    cp->nap_y = sin(nd);
     for (int k = 0; k < PLANT_CONTACT_ELEMS; k++)
         cp->y[k] = ((k + 0.5) / PLANT_CONTACT_ELEMS - 0.5) * w;
     for (int e = 0; e < 2; e++) {
         double sx = e == 0 ? -1.0 : 1.0;
-        double wx = pl->x + ct * sx * cp->half_c, wy = pl->y + st * sx * cp->half_c;
+        cp->tip_x[e] = sx * cp->half_c;
+        cp->tip_y[e] = sx * 0.5 * pl->plan_dy;
+        cp->imp_x[e] = sx * 0.5 * rel[0];
+        cp->imp_y[e] = sx * 0.5 * rel[1];
+        cp->imp_w[e] = sx * 0.5 * rel[2];
+        double wx = pl->x + ct * cp->tip_x[e] - st * cp->tip_y[e];
+        double wy = pl->y + st * cp->tip_x[e] + ct * cp->tip_y[e];
+        double pw[PLANT_CONTACT_ELEMS];
+        patch_loads(pl->normal[e], pl->ecc[e], w, pw);
         /* the floor's friction is felt where each element touches it: a 60 mm line
-         * contact spans about two correlation lengths of the field and averages it */
+         * contact spans about two correlation lengths of the field and averages it;
+         * the contact's own re-seating factor multiplies it */
         for (int k = 0; k < PLANT_CONTACT_ELEMS; k++) {
-            cp->pw[e][k] = pl->normal[e] / PLANT_CONTACT_ELEMS *
-                           (1.0 + pl->alpha[e] * cp->y[k] / (0.5 * w));
-            cp->fk[e][k] = plant_surface_factor(pl, wx - st * cp->y[k], wy + ct * cp->y[k]);
+            cp->pw[e][k] = pw[k];
+            cp->fk[e][k] = pl->seat[e] * plant_surface_factor(pl, wx - st * cp->y[k], wy + ct * cp->y[k]);
         }
         if (p->mech_type[e] == SIM_MECH_VIRTUAL_GRIP) {
             double mu = p->mu[pl->material[e]];
-            cp->mu_plus[e] = cp->mu_minus[e] = cp->mu_lat[e] = mu;
+            cp->mu_plus[e] = cp->mu_minus[e] = mu;
+            /* the friction tensor of the contact (plant.h): sideways / lengthwise */
+            cp->mu_lat[e] = mu * p->mu_lat_ratio[pl->material[e] == SIM_MAT_HARD ? 1 : 0];
         } else {
             /* the clutch's free direction in robot x: the way this end moves when its
              * own tendon is tensioned (rear +x, front -x), or the opposite */
@@ -105,26 +170,28 @@ static double dissipation(const contact_problem_t *cp, const double q[3], double
     double W = 0.0;
     if (g) { memset(g, 0, 3 * sizeof(double)); memset(h, 0, 9 * sizeof(double)); }
     for (int e = 0; e < 2; e++) {
-        double sx = e == 0 ? -1.0 : 1.0;
-        double dy = q[1] + sx * q[2] * cp->half_c;
+        double dy = q[1] + cp->imp_y[e] + q[2] * cp->tip_x[e];
         for (int k = 0; k < PLANT_CONTACT_ELEMS; k++) {
             double pw = cp->pw[e][k], fk = cp->fk[e][k];
+            if (pw <= 0.0) continue;
             double my = cp->mu_lat[e] * fk, my2 = my * my;
-            double dx = q[0] + sx * 0.5 * cp->dc - q[2] * cp->y[k];
+            double dx = q[0] + cp->imp_x[e] - (q[2] + cp->imp_w[e]) * cp->y[k] - q[2] * cp->tip_y[e];
             double mx = (dx >= 0 ? cp->mu_plus[e] : cp->mu_minus[e]) * fk, mx2 = mx * mx;
             double r = sqrt(mx2 * dx * dx + my2 * dy * dy + cp->eps * cp->eps);
             double a = r - cp->eps; /* ~ mu |slip| */
             double lg = log1p(a / PLANT_RATE_V0);
-            W += pw * (a + PLANT_RATE_BETA * ((a + PLANT_RATE_V0) * lg - a));
+            double mn = cp->nap * fmin(mx, my);  /* the nap's share of mu */
+            W += pw * (a + PLANT_RATE_BETA * ((a + PLANT_RATE_V0) * lg - a) -
+                       mn * (dx * cp->nap_x + dy * cp->nap_y));
             if (!g) continue;
             double f1 = 1.0 + PLANT_RATE_BETA * lg;             /* dF/da */
             double f2 = PLANT_RATE_BETA / (a + PLANT_RATE_V0);  /* d2F/da2 */
             double ax = mx2 * dx / r, ay = my2 * dy / r;        /* grad a */
-            double gx = pw * f1 * ax, gy = pw * f1 * ay;
+            double gx = pw * (f1 * ax - mn * cp->nap_x), gy = pw * (f1 * ay - mn * cp->nap_y);
             double hxx = pw * (f1 * (mx2 - ax * ax) / r + f2 * ax * ax);
             double hyy = pw * (f1 * (my2 - ay * ay) / r + f2 * ay * ay);
             double hxy = pw * (-f1 * ax * ay / r + f2 * ax * ay);
-            double jx[3] = {1.0, 0.0, -cp->y[k]}, jy[3] = {0.0, 1.0, sx * cp->half_c};
+            double jx[3] = {1.0, 0.0, -cp->y[k] - cp->tip_y[e]}, jy[3] = {0.0, 1.0, cp->tip_x[e]};
             for (int i = 0; i < 3; i++) {
                 g[i] += gx * jx[i] + gy * jy[i];
                 for (int j = 0; j < 3; j++)
@@ -186,36 +253,40 @@ static void minimise(const contact_problem_t *cp, double q[3])
     }
 }
 
-void plant_contact_step(plant_t *pl, double dc)
+void plant_contact_step(plant_t *pl, const double rel_in[3])
 {
     for (int m = 0; m < SIM_MECHS; m++) pl->slipping[m] = false;
-    /* tiny chord changes (the tail of the body's relaxation) are collected and applied
-     * together: the motion is homogeneous in dc, so nothing is lost */
-    dc += pl->pending_dc;
-    pl->pending_dc = 0.0;
-    if (fabs(dc) < 1e-6) {
-        pl->pending_dc = dc;
+    /* tiny changes of the body's shape (the tail of its relaxation) are collected and
+     * applied together: the motion is homogeneous of degree one in them */
+    double rel[3];
+    for (int i = 0; i < 3; i++) {
+        rel[i] = rel_in[i] + pl->pending_rel[i];
+        pl->pending_rel[i] = 0.0;
+    }
+    double n = sqrt(rel[0] * rel[0] + rel[1] * rel[1] + rel[2] * rel[2] * 0.25 * pl->chord * pl->chord);
+    if (n < 1e-6) {
+        for (int i = 0; i < 3; i++) pl->pending_rel[i] = rel[i];
         return;
     }
+    double unit[3] = {rel[0] / n, rel[1] / n, rel[2] / n};
     contact_problem_t cp;
-    double sign = dc > 0 ? 1.0 : -1.0;
-    setup_contacts(pl, &cp, sign);
-    double *q = pl->qhat[dc > 0 ? 0 : 1];
+    setup_contacts(pl, &cp, unit);
+    double *q = pl->qhat[rel[0] > 0 ? 0 : 1];
     minimise(&cp, q);
-    double u = q[0] * fabs(dc), v = q[1] * fabs(dc), om = q[2] * fabs(dc);
+    double u = q[0] * n, v = q[1] * n, om = q[2] * n;
     double ct = cos(pl->theta), st = sin(pl->theta);
     pl->x += ct * u - st * v;
     pl->y += st * u + ct * v;
     pl->theta += om;
     for (int e = 0; e < 2; e++) {
-        double sx = e == 0 ? -1.0 : 1.0;
-        double ex = q[0] + sx * 0.5 * sign, ey = q[1] + sx * q[2] * cp.half_c;
+        double ex = q[0] + cp.imp_x[e] - q[2] * cp.tip_y[e], ey = q[1] + cp.imp_y[e] + q[2] * cp.tip_x[e];
         pl->slipping[e] = sqrt(ex * ex + ey * ey) > 1e-3;
         if (pl->p.mech_type[e] == SIM_MECH_DIRECTIONAL_FRICTION && pl->slipping[e]) {
             double mu = ex >= 0 ? cp.mu_plus[e] : cp.mu_minus[e];
-            pl->material[e] = mu < cp.mu_lat[e] && mu < pl->p.mu[SIM_MAT_ROLLER_LOCKED]
-                                  ? SIM_MAT_ROLLER_FREE : SIM_MAT_ROLLER_LOCKED;
+            int mat = mu < cp.mu_lat[e] && mu < pl->p.mu[SIM_MAT_ROLLER_LOCKED]
+                          ? SIM_MAT_ROLLER_FREE : SIM_MAT_ROLLER_LOCKED;
+            if (mat != pl->material[e]) pl->seat[e] = plant_seat_draw(pl);
+            pl->material[e] = mat;
         }
     }
 }
-

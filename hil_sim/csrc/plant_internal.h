@@ -20,6 +20,16 @@ void plant_shape_step(plant_t *pl);
 
 /* plant_contact.c: lateral pressure slopes; plan-view motion for a chord change */
 void plant_contact_gradients(plant_t *pl);
-void plant_contact_step(plant_t *pl, double dc);
+void plant_contact_step(plant_t *pl, const double rel[3]);
+
+/* plant_plan.c: in-plane bending from the tendons' lateral offsets -> plan_dy, plan_dphi */
+void plant_plan_step(plant_t *pl);
+
+/* plant_vary.c: the trial-to-trial variation mechanisms, all scaled by p.spread */
+void plant_vary_init(plant_t *pl);
+double plant_channel_mu(const plant_t *pl, int m);   /* channel friction of tendon m now */
+void plant_vary_stroke(plant_t *pl, int m);          /* tendon m's winding direction now */
+double plant_seat_draw(plant_t *pl);                 /* a re-seated contact's friction factor */
+double plant_psi_threshold(plant_t *pl, int m, bool soft_now); /* next crossing, rad */
 
 #endif

@@ -403,7 +403,7 @@ int sim_debug_plant(double *out, int n)
     if (!g.ready) return SIM_E_STATE;
     if (!out || n < 0) return SIM_E_ARG;
     const plant_t *pl = &g.plant;
-    double v[27];
+    double v[25];
     int k = 0;
     for (int m = 0; m < SIM_MECHS; m++) v[k++] = pl->s_mm[m];
     for (int m = 0; m < SIM_MECHS; m++) v[k++] = pl->tendon_mode[m];
@@ -413,9 +413,11 @@ int sim_debug_plant(double *out, int n)
     for (int m = 0; m < SIM_MECHS; m++) v[k++] = pl->psi[m] * 57.29577951308232;
     for (int m = 0; m < SIM_MECHS; m++) v[k++] = pl->normal[m];
     for (int m = 0; m < SIM_MECHS; m++) v[k++] = pl->alpha[m];
-    v[k++] = pl->pending_dc;
+    v[k++] = pl->pending_rel[0];
     for (int i = 0; i < 2; i++)
         for (int j = 0; j < 3; j++) v[k++] = pl->qhat[i][j];
+    v[k++] = pl->plan_dy;
+    v[k++] = pl->plan_dphi;
     int w = n < k ? n : k;
     for (int i = 0; i < w; i++) out[i] = v[i];
     return w;

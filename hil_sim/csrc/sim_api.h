@@ -93,8 +93,10 @@ typedef struct {
                                   the capsule's tendon-exit edge side, mirrored at the front) */
     /* --- lateral normal-force gradient (paper: static stress analysis) */
     double grad_d_zero_mm;     /* d with zero gradient (paper: ~37) */
-    double grad_per_mm;        /* lateral pressure slope across a contact (-1..1, 1 = one edge
-                                  unloaded) per mm of (d - d_zero), at grad_tension_n */
+    double grad_extreme;       /* lateral pressure slope across a contact (1 = one edge just
+                                  unloaded) of the extreme designs d = exit_edge and
+                                  d = width - exit_edge, at grad_tension_n; linear in d between
+                                  them and d_zero */
     double grad_tension_n;     /* tendon tension (motor side) of that slope, N; it is linear in
                                   the tension, as the linear static analysis */
     /* --- friction mechanisms, per mechanism */
@@ -108,6 +110,12 @@ typedef struct {
     int surface;               /* enum sim_surface (label only) */
     double mu[SIM_MAT_COUNT];  /* static = kinetic (quasi-static), per material */
     double mu_lateral_df;      /* directional friction: sideways (rollers slide), any state */
+    double mu_lat_ratio[2];    /* virtual grip: sideways / lengthwise friction of the [soft pad,
+                                  hard edge] (friction tensor of a textured contact) */
+    double mu_nap_ratio;       /* pile surfaces: friction sliding with the nap / against it
+                                  (directional friction effect of pile fabrics; 1 = none) */
+    double nap_dir_deg;        /* world direction the nap lies toward (sliding that way is
+                                  easier), deg anticlockwise from the robot's start heading */
     double mu_var;             /* relative std of the surface's friction field (0..0.5) */
     double mu_var_len_mm;      /* correlation length of that field, mm */
     /* --- sensors */

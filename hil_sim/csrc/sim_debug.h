@@ -24,8 +24,8 @@ uint32_t sim_debug_accel_samples(int mech);
 
 /* Internal plant state for history studies: fills out[0..n) with, in order,
  * s_mm[2], tendon_mode[2], tension_a[2], tension_m[2], wound_mm[2], psi_deg[2],
- * normal[2], alpha[2], pending_dc, qhat[0][3], qhat[1][3]; returns how many were
- * written (<= 27), SIM_E_STATE before sim_init. */
+ * normal[2], alpha[2], pending chord change, qhat[0][3], qhat[1][3], plan_dy (mm),
+ * plan_dphi (rad); returns how many were written (<= 25), SIM_E_STATE before sim_init. */
 int sim_debug_plant(double *out, int n);
 
 #endif
