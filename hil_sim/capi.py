@@ -113,6 +113,7 @@ class SimParams(C.Structure):
         ("body_ei_plan_nmm2", C.c_double),
         # trial-to-trial variation
         ("spread", C.c_double),
+        ("mu_end_var", C.c_double),
         ("mu_seat_var", C.c_double),
         ("psi_star_jitter_deg", C.c_double),
         ("channel_mu_var", C.c_double),

@@ -57,7 +57,7 @@ void plant_default_params(sim_params_t *p)
     p->mass_capsule_kg = 0.025;
     p->motor_offset_mm = 0.0;
     p->grad_d_zero_mm = 37.0;
-    p->grad_extreme = 1.0;
+    p->grad_extreme = 0.8;
     p->grad_tension_n = 4.0;
     for (int m = 0; m < SIM_MECHS; m++) {
         p->mech_type[m] = SIM_MECH_VIRTUAL_GRIP;
@@ -76,7 +76,7 @@ void plant_default_params(sim_params_t *p)
     p->mu[SIM_MAT_ROLLER_LOCKED] = 0.60;
     p->mu_lateral_df = 0.50;
     p->mu_lat_ratio[0] = 1.0;
-    p->mu_lat_ratio[1] = 0.5;
+    p->mu_lat_ratio[1] = 0.8;
     p->mu_nap_ratio = 1.0;
     p->nap_dir_deg = 0.0;
     p->mu_var = 0.03;
@@ -90,10 +90,11 @@ void plant_default_params(sim_params_t *p)
     p->apply_factory_defaults = 1;
     /* in-plane stiffness: the 60 mm wide web bends in plan view (w/t)^2 ~ 100x stiffer
      * than in side view (hil_sim/README.md, Physics) */
-    p->body_ei_plan_nmm2 = 3.0e5;
+    p->body_ei_plan_nmm2 = 5.6e5;
     /* trial-to-trial variation (plant_vary.c, sources in hil_sim/README.md) */
     p->spread = 1.0;
-    p->mu_seat_var = 0.04;
+    p->mu_end_var = 0.0;
+    p->mu_seat_var = 0.03;
     p->psi_star_jitter_deg = 1.5;
     p->channel_mu_var = 0.20;
     p->channel_mu_len_mm = 2.0;
@@ -118,7 +119,7 @@ int plant_check_params(const sim_params_t *p)
               p->i2c_hz >= 1e3 && p->baud >= 1200 && p->watchdog_ms >= 1 &&
               p->brownout_ms >= 1 && p->accel_mount_err_deg >= 0 &&
               in_range(p->body_ei_plan_nmm2, 1e3, 1e8) && in_range(p->spread, 0, 5) &&
-              in_range(p->mu_seat_var, 0, 0.5) && in_range(p->psi_star_jitter_deg, 0, 10) &&
+              in_range(p->mu_seat_var, 0, 0.5) && in_range(p->mu_end_var, 0, 0.5) && in_range(p->psi_star_jitter_deg, 0, 10) &&
               in_range(p->channel_mu_var, 0, 0.5) && p->channel_mu_len_mm > 0 &&
               in_range(p->backlash_deg, 0, 10);
     for (int m = 0; m < SIM_MECHS && ok; m++)

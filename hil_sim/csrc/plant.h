@@ -80,6 +80,7 @@ typedef struct {
     /* trial-to-trial variation (plant_vary.c) */
     prng_t vrng;                   /* its own generator: the other draws stay as they were */
     double seat[SIM_MECHS];        /* friction factor of each contact since it last re-seated */
+    double end_mu[SIM_MECHS];      /* each capsule's own friction factor (this robot's make) */
     double psi_thr[SIM_MECHS];     /* effective critical angle of the next crossing, rad */
     double chan_off[SIM_MECHS];    /* where this stroke's channel-friction field starts, mm */
     int stroke_dir[SIM_MECHS];     /* +1 winding, -1 releasing, 0 not yet moved */

@@ -144,7 +144,7 @@ static void setup_contacts(plant_t *pl, contact_problem_t *cp, const double rel[
          * the contact's own re-seating factor multiplies it */
         for (int k = 0; k < PLANT_CONTACT_ELEMS; k++) {
             cp->pw[e][k] = pw[k];
-            cp->fk[e][k] = pl->seat[e] * plant_surface_factor(pl, wx - st * cp->y[k], wy + ct * cp->y[k]);
+            cp->fk[e][k] = pl->end_mu[e] * pl->seat[e] * plant_surface_factor(pl, wx - st * cp->y[k], wy + ct * cp->y[k]);
         }
         if (p->mech_type[e] == SIM_MECH_VIRTUAL_GRIP) {
             double mu = p->mu[pl->material[e]];

@@ -6,6 +6,9 @@
  * friction coefficient or a contact geometry, and the motion follows from the
  * mechanics, so the variation is correlated and state dependent as on a robot.
  *
+ *  - Make (mu_end_var): the two capsules' pads and edges are never alike (print, cure,
+ *    wear); each capsule's friction factor is drawn once per robot (its seed). It decides
+ *    the near-ties between two ends of one material consistently for that robot.
  *  - Re-seating (mu_seat_var): the static friction of an elastomer or plastic contact
  *    that re-forms on a floor scatters from one placement to the next (dust, micro
  *    texture, the pad's local wear). A contact re-forms when its material changes
@@ -29,7 +32,10 @@ static double spread(const plant_t *pl) { return pl->p.spread; }
 void plant_vary_init(plant_t *pl)
 {
     prng_seed(&pl->vrng, pl->seed ^ 0x7661727931ull);
+    double e = spread(pl) * pl->p.mu_end_var;
     for (int m = 0; m < SIM_MECHS; m++) {
+        double f = 1.0 + (e > 0.0 ? e * prng_gauss(&pl->vrng) : 0.0);
+        pl->end_mu[m] = f < 0.5 ? 0.5 : (f > 1.5 ? 1.5 : f);
         pl->seat[m] = 1.0;
         pl->psi_thr[m] = pl->p.psi_star_deg[m] * DEG_TO_RAD;
         pl->chan_off[m] = 0.0;

@@ -133,6 +133,8 @@ typedef struct {
     double body_ei_plan_nmm2;  /* in-plane bending stiffness E*I_z of the body, N mm^2 */
     /* --- trial-to-trial variation (plant_vary.c); every one is scaled by `spread` */
     double spread;             /* 0 = deterministic plant, 1 = the default variation */
+    double mu_end_var;         /* relative std of each capsule's own friction (pads and edges
+                                  are never made alike), drawn once per robot (seed), 0..0.5 */
     double mu_seat_var;        /* relative std of a contact's friction each time it re-seats
                                   (material change / landing on a new spot), 0..0.5 */
     double psi_star_jitter_deg;/* std of the capsule's effective critical angle per crossing,

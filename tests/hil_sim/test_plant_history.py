@@ -1,6 +1,7 @@
 """A transition's reward depends on its two states, and on what README "Physics" (Notes for
 learning) says besides: the plant carries no numerical memory from one transition to the
-next. On a uniform floor (mu_var 0) every (predecessor, transition) repeats to a few um; the
+next. With the trial-to-trial variation off (spread 0: a uniform floor, contacts that
+re-seat alike, sharp critical angles, uniform channel friction) every (predecessor, transition) repeats to a few um; the
 only history left is the channel's capstan hysteresis (a state 01 reached from 11 keeps the
 front tendon stuck at its 11 shortening), which is physics and about 1 mm on 01 -> 10."""
 
@@ -18,9 +19,9 @@ from tests.hil_sim.test_plant_harness import Sim
 STATES = ["00", "01", "10", "11"]
 
 
-def walk(steps: int, mu_var: float) -> dict[tuple[str, str, str], list[float]]:
+def walk(steps: int, spread: float) -> dict[tuple[str, str, str], list[float]]:
     """Seeded random walk over the states; Tx of each transition keyed (pred, from, to)."""
-    sim = Sim(seed=1, d_mm=30.0, mu_var=mu_var)
+    sim = Sim(seed=1, d_mm=30.0, spread=spread)
     sim.boot()
     rng = random.Random(5)
     prev, cur = "", "00"
@@ -43,7 +44,7 @@ def walk(steps: int, mu_var: float) -> dict[tuple[str, str, str], list[float]]:
 
 @pytest.fixture(scope="module")
 def flat() -> dict[tuple[str, str, str], list[float]]:
-    return walk(240, mu_var=0.0)
+    return walk(240, spread=0.0)
 
 
 def test_on_a_uniform_floor_each_predecessor_and_transition_repeats(flat) -> None:

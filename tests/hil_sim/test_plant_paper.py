@@ -34,6 +34,10 @@ DWELL_MS = 200
 
 
 def gait(states: list[str], cycles: int, seed: int = 1, **params: Any) -> dict[str, float]:
+    """The plant's mean mechanics: the trial-to-trial variation is off (spread 0) unless a
+    test asks for it, so a few cycles measure the mechanism and not the scatter
+    (tests/hil_sim/test_plant_variation.py measures that)."""
+    params.setdefault("spread", 0.0)
     sim = Sim(seed=seed, **params)
     sim.boot()
     result = sim.run_cycles(states, cycles, dwell_ms=DWELL_MS)
