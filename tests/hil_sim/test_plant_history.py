@@ -1,9 +1,10 @@
 """A transition's reward depends on its two states, and on what README "Physics" (Notes for
 learning) says besides: the plant carries no numerical memory from one transition to the
 next. With the trial-to-trial variation off (spread 0: a uniform floor, contacts that
-re-seat alike, sharp critical angles, uniform channel friction) every (predecessor, transition) repeats to a few um; the
-only history left is the channel's capstan hysteresis (a state 01 reached from 11 keeps the
-front tendon stuck at its 11 shortening), which is physics and about 1 mm on 01 -> 10."""
+re-seat alike, sharp critical angles, uniform channel friction) every (predecessor,
+transition) repeats to a few um; the only history left is the channel's capstan
+hysteresis (a state 01 reached from 11 keeps the front tendon stuck at its 11
+shortening), which is physics and about 1 mm on 01 -> 10."""
 
 from __future__ import annotations
 

@@ -88,7 +88,8 @@ def test_higher_supply_voltage_moves_faster() -> None:
     assert runs[14.0]["s_per_cycle"] < 0.95 * runs[10.0]["s_per_cycle"]   # faster transitions
 
 
-@pytest.mark.xfail(strict=True, reason="the firmware's strokes run to the encoder travel, so the "
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="the firmware's strokes run to the encoder travel, so the "
                    "deformation per cycle is set by tendon_travel, not by the motor's stall "
                    "tension (README Physics)")
 def test_higher_supply_voltage_deforms_more_per_cycle() -> None:
@@ -113,9 +114,10 @@ def test_symmetric_directional_friction_has_the_larger_rotation_residual() -> No
 
 # ----------------------------------------------------------- what does not come out
 
-@pytest.mark.xfail(strict=True, reason="symmetric directional friction has no preferred direction "
-                   "in the plant: its drift comes from the surface variation and its sign follows "
-                   "the seed (README Physics)")
+@pytest.mark.xfail(strict=True, raises=AssertionError,
+                   reason="symmetric directional friction is its own image under a half turn "
+                   "(the argument of the carpet xfail), so it has no preferred direction; what "
+                   "drift it has follows the surface variation and the seed (README Physics)")
 def test_symmetric_directional_friction_inches_forward() -> None:
     runs = [gait(INCH, 4, seed=s, **dict(DF, preferred_dir=[0, 0]))["x"] for s in range(1, 9)]
     assert all(x > 0.5 for x in runs), runs
@@ -128,9 +130,10 @@ def test_symmetric_directional_friction_alone_barely_translates() -> None:
     assert abs(flat["x"]) < 0.1 * non["x"], (flat, non)
 
 
-@pytest.mark.xfail(strict=True, reason="the crawls (10)<->(01) hardly translate on either surface "
-                   "(release and wind together nearly cancel the chord change), so inching stays "
-                   "best on the carpet (README Physics)")
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="a robot that is its own image "
+                   "under a half turn, on a floor alike in every direction, gives 10->01 and "
+                   "01->10 opposite Tx, so S_C1 nets zero on any such floor, and the crawl "
+                   "cannot win (README Physics, Carpet)")
 def test_midline_s_prefers_crawling_on_carpet() -> None:
     params = dict(CARPET, d_mm=30.0)
     inch = gait(INCH, 4, **params)
@@ -139,17 +142,29 @@ def test_midline_s_prefers_crawling_on_carpet() -> None:
     assert best > inch["x"] / inch["s_per_cycle"], (crawls, inch)
 
 
-@pytest.mark.xfail(strict=True, reason="a rigid plan-view body on Coulomb contacts turns only "
-                   "~y_cop * stroke / (c/2)^2 per stroke, and the return stroke undoes much of it: "
-                   "tenths of a degree per hop cycle (README Physics)")
-def test_hop_rotation_is_degrees_per_cycle() -> None:
-    assert abs(gait(HOP, 4, d_mm=4.0)["theta"]) > 1.0
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="two Coulomb contacts turn the "
+                   "robot by at most ~2 y_cop stroke mu_x^2 / (mu_y^2 c^2) per stroke, and the "
+                   "return stroke undoes all but the capstan's share: ~1 deg per hop cycle, "
+                   "not the 10 deg issue #27 asks for (README Physics, Rotation)")
+def test_hop_rotation_is_ten_degrees_per_cycle() -> None:
+    """Issue #27: the I-shape and the simple S turn by at least 10 deg per hop cycle."""
+    assert gait(HOP, 4, d_mm=56.0)["theta"] >= 10.0
+    assert gait(HOP, 4, d_mm=4.0)["theta"] <= -10.0
 
 
-@pytest.mark.xfail(strict=True, reason="the net turn per hop comes from channel (capstan) "
-                   "friction; the I-shape channel is straight, so it turns several times less "
-                   "than the simple S (README Physics)")
+def test_hop_rotation_is_about_a_degree_per_cycle() -> None:
+    """What the plant gives instead (README Physics, Rotation): the simple S turns by most
+    of a degree per hop cycle, the I-shape by half of that, with no translation."""
+    simple_s, i_shape = gait(HOP, 4, d_mm=4.0), gait(HOP, 4, d_mm=56.0)
+    assert simple_s["theta"] < -0.5 and i_shape["theta"] > 0.25, (simple_s, i_shape)
+    assert abs(simple_s["x"]) + abs(simple_s["y"]) < 0.05, simple_s
+
+
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="the net turn per hop is what the "
+                   "capstan's winding/release asymmetry leaves of each stroke; the I-shape channel "
+                   "is straight (g^2 = 1.6 against 3.5), so it keeps a smaller share and turns "
+                   "about half as much as the simple S (README Physics, Rotation)")
 def test_i_shape_and_simple_s_rotate_about_equally() -> None:
     i_shape = gait(HOP, 6, d_mm=56.0)["theta"]
     simple_s = gait(HOP, 6, d_mm=4.0)["theta"]
-    assert 0.5 < abs(i_shape / simple_s) < 2.0, (i_shape, simple_s)
+    assert 1 / 1.5 < abs(i_shape / simple_s) < 1.5, (i_shape, simple_s)
