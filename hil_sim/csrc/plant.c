@@ -98,7 +98,7 @@ void plant_default_params(sim_params_t *p)
     p->psi_star_jitter_deg = 1.5;
     p->channel_mu_var = 0.20;
     p->channel_mu_len_mm = 2.0;
-    p->backlash_deg = 0.0;
+    p->backlash_deg = 1.5;   /* GP 10 A class: ~1.5 deg at the output, unloaded */
 }
 
 static bool in_range(double v, double lo, double hi) { return v >= lo && v <= hi; }

@@ -47,6 +47,7 @@ typedef struct {
     uint64_t seed;
     plant_motor_t motor[SIM_MECHS];
     /* tendons and body */
+    double gear_out[SIM_MECHS];    /* gearhead output angle, rad (motor / ratio within the play) */
     double wound_mm[SIM_MECHS];    /* tendon wound on the pulley from rest */
     double wound_rate[SIM_MECHS];  /* mm/s */
     double s_mm[SIM_MECHS];        /* body shortening along each tendon path */

@@ -91,7 +91,13 @@ void plant_tendon_body_step(plant_t *pl)
     const sim_params_t *p = &pl->p;
     double klo[SIM_MECHS], khi[SIM_MECHS], gain[SIM_MECHS];
     for (int m = 0; m < SIM_MECHS; m++) {
-        double w = p->pulley_r_mm * pl->motor[m].theta_rad / p->gear_ratio;
+        /* the gearhead's output follows the motor within its backlash: on a reversal the
+         * motor turns through the play before the pulley moves */
+        double in = pl->motor[m].theta_rad / p->gear_ratio, half = 0.5 * p->backlash_deg * DEG_TO_RAD;
+        double *out = &pl->gear_out[m];
+        if (*out > in + half) *out = in + half;
+        if (*out < in - half) *out = in - half;
+        double w = p->pulley_r_mm * *out;
         pl->wound_rate[m] = (w - pl->wound_mm[m]) / PLANT_DT_S;
         pl->wound_mm[m] = w;
         gain[m] = capstan_gain(pl, m);

@@ -141,7 +141,8 @@ typedef struct {
                                   deg (edge micro-geometry, pad compliance) */
     double channel_mu_var;     /* relative std of the channel friction along the tendon, 0..0.5 */
     double channel_mu_len_mm;  /* correlation length of that along the tendon's travel, mm */
-    double backlash_deg;       /* gearhead backlash at its output, deg (dead band on reversal) */
+    double backlash_deg;       /* gearhead backlash at its output, deg (dead band on reversal;
+                                  mechanics, not scaled by spread) */
 } sim_params_t;
 
 /* ------------------------------------------------------------------ ground truth */

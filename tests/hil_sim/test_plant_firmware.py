@@ -8,6 +8,7 @@ plant's ground truth.
 from __future__ import annotations
 
 import ctypes as C
+import math
 
 import pytest
 
@@ -55,7 +56,7 @@ def test_transition_reaches_the_material_asked_for(state: str) -> None:
 
 
 def test_encoder_counts_follow_the_tendon() -> None:
-    sim = Sim(seed=4)
+    sim = Sim(seed=4, backlash_deg=0.0)
     sim.boot()
     sim.set_state("10")
     sim.step(200)
@@ -63,6 +64,19 @@ def test_encoder_counts_follow_the_tendon() -> None:
     assert t.pull_mm[0] > 1.0
     assert abs(t.encoder[0] - t.pull_mm[0] * COUNTS_PER_MM) < 0.02 * COUNTS_PER_MM
     assert t.tension_n[0] > 0.5 and t.tension_n[1] == 0.0
+
+
+def test_gearhead_backlash_is_a_dead_band_between_encoder_and_pulley() -> None:
+    """The encoder is on the motor: while winding the pulley lags it by half the play."""
+    play_deg = 1.5
+    half_mm = 0.5 * math.radians(play_deg) * 3.2595   # pulley radius, plant defaults
+    sim = Sim(seed=4, backlash_deg=play_deg)
+    sim.boot()
+    sim.set_state("10")
+    sim.step(200)
+    t = sim.truth()
+    lag_mm = t.encoder[0] / COUNTS_PER_MM - t.pull_mm[0]
+    assert abs(lag_mm - half_mm) < 0.02, (lag_mm, half_mm)
 
 
 def test_telemetry_contact_angle_tracks_the_truth_at_rest() -> None:
