@@ -169,8 +169,8 @@ class SimCore:
             _only(params, set(), kind)
             self.lib.inject(capi.INJ_BROWNOUT, 0, 0.0)
         elif kind == "i2c_stuck":  # the bus both accelerometers share
-            _only(params, set(), kind)
-            self.lib.inject(capi.INJ_I2C_STUCK, 0, 0.0)
+            _only(params, {"clocks"}, kind)
+            self.lib.inject(capi.INJ_I2C_STUCK, 0, self._release_clocks(params))
         elif kind == "clear":
             _only(params, {"mech"}, kind)
             mech = _mech(params, kind) if "mech" in params else -1
@@ -191,6 +191,19 @@ class SimCore:
             raise _bad(f"{kind} of {value:g} g is beyond the LIS3DH's range", "use |g| <= 16")
         if kind == "accel_noise" and value < 0:
             raise _bad("accel_noise must not be negative", "give an rms value in g, e.g. g=0.05")
+
+    @staticmethod
+    def _release_clocks(params: dict[str, Any]) -> float:
+        """i2c_stuck's ``clocks``: SCL clocks (1..9) after which the device lets SDA go
+        (the port's recovery frees the bus); absent = held until ``clear``."""
+        if "clocks" not in params:
+            return 0.0
+        n = _number(params, "clocks", "i2c_stuck")
+        if n != int(n) or not 1 <= n <= 9:
+            raise _bad(f"i2c_stuck clocks = {n:g} is not a whole number in 1..9",
+                       "a device cut off mid-byte lets go within 9 clocks, e.g. clocks=3; "
+                       "leave it out for a device that holds SDA until `clear`")
+        return n
 
     def _inject_link(self, kind: str, params: dict[str, Any]) -> None:
         name = _LINK_FAULTS[kind]

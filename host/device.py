@@ -518,8 +518,8 @@ class Device:
         return self._status_from(f.fields)
 
     def _status_from(self, f: dict[str, Any]) -> Status:
-        counters = {k: v for k, v in f.items() if k.startswith(("rx_", "tx_")) or k ==
-                    "motion_commands"}
+        counters = {k: v for k, v in f.items() if k.startswith(("rx_", "tx_")) or k in
+                    ("motion_commands", "i2c_recoveries")}
         return Status(mode=enum_name("mode", f["mode"]), state=self._state_name(f["state"]),
                       target=self._state_name(f["target"]),
                       faults=bit_names("fault_bit", f["faults"]),

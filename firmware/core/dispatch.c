@@ -144,6 +144,7 @@ static void on_get_status(const req_t *r)
     m.tx_overflow = g_app.link.tx_overflow;
     m.rx_duplicates = g_app.rx_duplicates;
     m.motion_commands = g_app.motion_commands;
+    m.i2c_recoveries = hal_i2c_recoveries();
     uint8_t p[MANDUCA_MAX_PAYLOAD];
     reply(r, MSG_STATUS, 0, p, msg_status_encode(&m, p, sizeof(p)));
 }

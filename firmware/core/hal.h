@@ -72,6 +72,10 @@ bool hal_i2c_start(uint8_t addr, const uint8_t *tx, size_t tx_len, uint8_t *rx, 
 /* core, tick: state of the last started transfer; reading DONE/NACK/TIMEOUT returns the bus to IDLE. */
 hal_i2c_status_t hal_i2c_poll(void);
 
+/* core, tick (GET_STATUS): bus recoveries since reset, i.e. times the port found the bus held
+ * (SDA low, BUSY locked) at a start or after a timeout and freed it (STATUS.i2c_recoveries). */
+uint32_t hal_i2c_recoveries(void);
+
 /* ------------------------------------------------------------------ motors (H-bridge pins) */
 
 typedef enum {

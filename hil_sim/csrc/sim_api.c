@@ -132,7 +132,7 @@ int sim_init(const sim_params_t *p, uint64_t seed)
     for (int m = 0; m < SIM_MECHS; m++)
         lis3dh_model_init(&g.accel[m], seed ^ (0x4C495333ull + (uint64_t)m * 0x1000193ull), p->accel_noise_g);
     simport_set_i2c(i2c_devices, NULL, p->i2c_hz);
-    simport_set_i2c_stuck(false);
+    simport_set_i2c_stuck(false, 0);
     simport_clear_config_ram(); /* a new robot: nothing stored unless the config file has it */
     char serial[25];
     snprintf(serial, sizeof serial, "sim-%016llx", (unsigned long long)seed);
@@ -265,7 +265,7 @@ int sim_truth(sim_truth_t *out)
     plant_truth(&g.plant, out);
     out->t_s = (double)g.t_us * 1e-6;
     out->device_t_s = g.brownout_left_ms > 0 ? 0.0 : (double)hal_micros() * 1e-6;
-    out->faults = g.faults;
+    out->faults = g.faults | (simport_i2c_held() ? SIM_FAULT_I2C_STUCK : 0u);
     out->resets = g.resets;
     out->reset_cause = g.reset_cause;
     out->ticks = g.ticks;
@@ -315,16 +315,15 @@ int sim_inject(int kind, int mech, double value)
         g.brownout_left_ms = (uint32_t)g.p.brownout_ms;
         g.faults |= SIM_FAULT_BROWNOUT;
         break;
-    case SIM_INJ_I2C_STUCK:
-        simport_set_i2c_stuck(true);
-        g.faults |= SIM_FAULT_I2C_STUCK;
+    case SIM_INJ_I2C_STUCK: /* value = SCL clocks until the device lets go (0 = until clear) */
+        if (value < 0.0 || value > SIMPORT_I2C_RECOVERY_PULSES || value != floor(value)) return SIM_E_ARG;
+        simport_set_i2c_stuck(true, (uint8_t)value);
         break;
     case SIM_INJ_CLEAR:
         if (mech >= SIM_MECHS) return SIM_E_ARG;
         if (mech < 0) {
             for (int m = 0; m < SIM_MECHS; m++) clear_mech_faults(m);
-            simport_set_i2c_stuck(false);
-            g.faults &= ~SIM_FAULT_I2C_STUCK;
+            simport_set_i2c_stuck(false, 0);
         } else {
             clear_mech_faults(mech);
         }

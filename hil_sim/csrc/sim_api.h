@@ -164,8 +164,10 @@ enum sim_inject_kind {
     SIM_INJ_BROWNOUT = 7,      /* supply dips: MCU held in reset for brownout_ms, then app_init
                                   with HAL_RESET_BROWNOUT; RAM, UART queues, encoders cleared */
     SIM_INJ_CLEAR = 8,         /* mech < 0: clear every fault; else that mechanism's faults */
-    SIM_INJ_I2C_STUCK = 9,     /* the accelerometers' bus is stuck (SDA held low): every
-                                  transfer times out in the port; survives MCU resets */
+    SIM_INJ_I2C_STUCK = 9,     /* the accelerometers' bus is stuck (a device holds SDA low);
+                                  value = SCL clocks (1..9) after which it lets go, so the
+                                  port's recovery frees it; 0 = held until SIM_INJ_CLEAR.
+                                  Survives MCU resets */
 };
 
 #define SIM_FAULT_ACCEL_NACK(m)   (1u << (0 + 8 * (m)))

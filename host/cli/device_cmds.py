@@ -34,7 +34,8 @@ def register(sub: Any) -> None:
     p = add_command(sub, "ping", "measure the round trip to the device",
                     "manduca ping -n 100", cmd_ping)
     p.add_argument("-n", "--count", type=int, default=10, help="number of PINGs (default 10)")
-    add_command(sub, "status", "mode, state, faults and the firmware's link counters",
+    add_command(sub, "status", "mode, state, faults, the firmware's link counters and I2C bus "
+                "recoveries",
                 "manduca status", cmd_status)
     _register_config(sub)
     add_command(sub, "calibrate", "relax the tendons and record each rest contact angle "

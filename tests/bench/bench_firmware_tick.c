@@ -146,6 +146,11 @@ bool hal_i2c_start(uint8_t addr, const uint8_t *tx, size_t tx_len, uint8_t *rx, 
     return true;
 }
 
+uint32_t hal_i2c_recoveries(void)
+{
+    return 0;
+}
+
 hal_i2c_status_t hal_i2c_poll(void)
 {
     if (!s_i2c.busy) {

@@ -59,6 +59,7 @@ typedef struct {
     uint8_t *i2c_rx;
     size_t i2c_rx_len;
     uint32_t i2c_starts;
+    uint32_t i2c_recoveries;   /* what hal_i2c_recoveries() reports */
     /* plant */
     fake_motor_t motor[2];
     /* config storage */

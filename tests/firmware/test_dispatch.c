@@ -72,6 +72,14 @@ void test_nack_unknown_message(void)
     CHECK_EQ(s.rx_unknown, 2);
 }
 
+void test_status_reports_the_ports_i2c_recoveries(void)
+{
+    fake_boot();
+    CHECK_EQ(th_status().i2c_recoveries, 0);
+    fake.i2c_recoveries = 3;
+    CHECK_EQ(th_status().i2c_recoveries, 3);
+}
+
 void test_nack_bad_length(void)
 {
     fake_boot();

@@ -25,6 +25,7 @@
     X(test_hello_info)                                    \
     X(test_nack_bad_version)                              \
     X(test_nack_unknown_message)                          \
+    X(test_status_reports_the_ports_i2c_recoveries)       \
     X(test_nack_bad_length)                               \
     X(test_config_ranges)                                 \
     X(test_nack_unknown_param)                            \

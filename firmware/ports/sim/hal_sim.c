@@ -41,7 +41,11 @@ static struct {
     hal_i2c_status_t i2c_result;
     uint64_t i2c_done_us;
     uint32_t i2c_transfers;
-    bool i2c_stuck; /* the bus, not the MCU: simport_reset leaves it */
+    bool i2c_held;               /* a device holds SDA low (the bus, not the MCU: a reset leaves it) */
+    uint8_t i2c_release_clocks;  /* 1..9: it lets go after that many SCL clocks; 0: only when released */
+    bool i2c_suspect;            /* the port recovers the bus before its next start (boot, failure) */
+    bool i2c_suspect_error;      /* ... after a failure, so the recovery counts */
+    uint32_t i2c_recoveries;     /* hal_i2c_recoveries(), since the MCU's reset */
     /* watchdog */
     uint64_t kick_us;
     /* identity */
@@ -66,6 +70,9 @@ void simport_reset(uint64_t now_us, uint32_t reset_cause)
     memset(s.encoder, 0, sizeof s.encoder);
     memset(s.current_ma, 0, sizeof s.current_ma);
     s.i2c_status = HAL_I2C_IDLE;
+    s.i2c_suspect = true;        /* as the STM32 port: the first start checks the bus */
+    s.i2c_suspect_error = false;
+    s.i2c_recoveries = 0;
     s.config_loaded = false;
 }
 
@@ -78,7 +85,13 @@ void simport_set_i2c(simport_i2c_fn fn, void *ctx, double bus_hz)
     s.i2c_hz = bus_hz > 1000.0 ? bus_hz : 1000.0;
 }
 
-void simport_set_i2c_stuck(bool stuck) { s.i2c_stuck = stuck; }
+void simport_set_i2c_stuck(bool stuck, uint8_t release_clocks)
+{
+    s.i2c_held = stuck;
+    s.i2c_release_clocks = stuck && release_clocks <= SIMPORT_I2C_RECOVERY_PULSES ? release_clocks : 0u;
+}
+
+bool simport_i2c_held(void) { return s.i2c_held; }
 
 void simport_i2c_step(void)
 {
@@ -173,22 +186,43 @@ bool hal_uart_write(const uint8_t *buf, size_t len)
 
 /* ------------------------------------------------------------------ hal.h: I2C */
 
+/* The STM32 port's bus recovery (ports/stm32f411/i2c.c) at the transfer level: a held
+ * SDA is clocked (at most 9 pulses); a device that lets go within them frees the bus. */
+static bool bus_recover(void)
+{
+    bool wrong = s.i2c_suspect_error || s.i2c_held;
+    if (s.i2c_held && s.i2c_release_clocks > 0u) s.i2c_held = false;
+    if (s.i2c_held) {
+        s.i2c_suspect = s.i2c_suspect_error = true;
+        return false;
+    }
+    s.i2c_suspect = s.i2c_suspect_error = false;
+    if (wrong) s.i2c_recoveries++;
+    return true;
+}
+
+uint32_t hal_i2c_recoveries(void) { return s.i2c_recoveries; }
+
 bool hal_i2c_start(uint8_t addr, const uint8_t *tx, size_t tx_len, uint8_t *rx, size_t rx_len)
 {
     if (s.i2c_status == HAL_I2C_BUSY) return false;
     s.i2c_status = HAL_I2C_BUSY;
     s.i2c_transfers++;
-    if (s.i2c_stuck) { /* SDA held low: no device sees it, the port's timeout ends it */
-        s.i2c_done_us = s.now_us + SIMPORT_I2C_TIMEOUT_US;
-        s.i2c_result = HAL_I2C_TIMEOUT;
-        return true;
+    uint64_t recovery_us = 0;
+    if (s.i2c_suspect || s.i2c_held) { /* BUSY set (SDA held) or in doubt: recover first */
+        recovery_us = SIMPORT_I2C_RECOVERY_US;
+        if (!bus_recover()) { /* still held: the transfer cannot start */
+            s.i2c_done_us = s.now_us + recovery_us;
+            s.i2c_result = HAL_I2C_TIMEOUT;
+            return true;
+        }
     }
     bool ack = s.i2c_fn && addr < 0x80u && s.i2c_fn(s.i2c_ctx, addr, tx, tx_len, rx, rx_len);
     /* bus time: start + address + bytes (9 clocks each), a repeated start +
      * address for the read part, stop; a NACK ends after the address byte */
     double clocks = ack ? 2.0 + 9.0 * (1.0 + (double)tx_len) + (rx_len ? 1.0 + 9.0 * (1.0 + (double)rx_len) : 0.0)
                         : 2.0 + 9.0;
-    s.i2c_done_us = s.now_us + (uint64_t)(clocks * 1e6 / s.i2c_hz) + 1u;
+    s.i2c_done_us = s.now_us + recovery_us + (uint64_t)(clocks * 1e6 / s.i2c_hz) + 1u;
     s.i2c_result = ack ? HAL_I2C_DONE : HAL_I2C_NACK;
     return true;
 }

@@ -40,12 +40,18 @@ void simport_set_time(uint64_t now_us);
 void simport_i2c_step(void);
 void simport_set_i2c(simport_i2c_fn fn, void *ctx, double bus_hz);
 
-/* A stuck bus (a device holds SDA low): while set, a transfer reaches no device and ends
- * with HAL_I2C_TIMEOUT SIMPORT_I2C_TIMEOUT_US after its start, as the STM32 port's does
- * (BOARD_I2C_TIMEOUT_MS, then it resets the peripheral). It is the bus, not the MCU: an
- * MCU reset leaves it set. */
-#define SIMPORT_I2C_TIMEOUT_US 3000u
-void simport_set_i2c_stuck(bool stuck);
+/* A stuck bus (a device holds SDA low). The port recovers the bus as the STM32 port does
+ * (9 SCL clocks, STOP, re-initialise) at its first start after reset, at a start that finds
+ * the bus held, and after a failure; a recovery takes SIMPORT_I2C_RECOVERY_US. A device
+ * with release_clocks 1..9 lets go within those clocks (a read cut short by a reset): the
+ * recovery frees the bus and the transfer goes on. With 0 it holds SDA until released
+ * (stuck = false): until then every transfer ends with HAL_I2C_TIMEOUT after the failed
+ * recovery. It is the bus, not the MCU: an MCU reset leaves it held. */
+#define SIMPORT_I2C_RECOVERY_PULSES 9u
+#define SIMPORT_I2C_RECOVERY_US 130u   /* 9 clocks at 100 kHz, START + STOP, re-initialise */
+void simport_set_i2c_stuck(bool stuck, uint8_t release_clocks);
+/* The device still holds SDA (a recovery frees one with release_clocks). */
+bool simport_i2c_held(void);
 
 /* Emulated RX interrupt: queue host bytes into the RX ring; returns bytes taken
  * (the rest would be an overrun: the caller counts them). */

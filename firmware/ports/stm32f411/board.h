@@ -73,6 +73,10 @@ typedef struct {
 #define BOARD_I2C_AF        4u
 #define BOARD_I2C_HZ        400000u
 #define BOARD_I2C_TIMEOUT_MS 3u           /* a 7-byte LIS3DH read takes ~0.2 ms at 400 kHz */
+#define BOARD_I2C_RECOVERY_HALF_US 5u     /* bus recovery clocks SCL at 100 kHz */
+#define BOARD_I2C_RECOVERY_PULSES 9u      /* a slave cut off mid-byte lets go within 9 clocks */
+#define BOARD_I2C_LINE_WAIT_US 100u       /* longest wait for a line to follow (clock stretching) */
+#define BOARD_I2C_EV_STORM 64u            /* event interrupts in a row without progress = a storm */
 
 /* H-bridge: the order is hal_pin_t's (M1_IN1, M1_IN2, M2_IN1, M2_IN2, STBY, LED) */
 #define BOARD_OUTPUT_PINS { \

@@ -39,6 +39,20 @@ static inline void gpio_output_low(board_pin_t p)
     gpio_field2(&p.port->MODER, p.pin, GPIO_MODE_OUTPUT);
 }
 
+/* Open-drain output released (high, the pull-up's level) or driving low: I2C bus recovery. */
+static inline void gpio_open_drain(board_pin_t p, bool level)
+{
+    p.port->BSRR = level ? (1u << p.pin) : (1u << (p.pin + 16u));
+    p.port->OTYPER |= 1u << p.pin;
+    gpio_field2(&p.port->MODER, p.pin, GPIO_MODE_OUTPUT);
+}
+
+/* The level on the pin (IDR), whatever drives it. */
+static inline bool gpio_read(board_pin_t p)
+{
+    return ((p.port->IDR >> p.pin) & 1u) != 0u;
+}
+
 static inline void gpio_set(board_pin_t p, bool level)
 {
     p.port->BSRR = level ? (1u << p.pin) : (1u << (p.pin + 16u));

@@ -41,6 +41,15 @@ void port_uart_tx_pump(void);
 
 void port_i2c_init(void);
 
+/* What the I2C1 recovery did since reset (i2c.c; read with a debugger or the host tests). */
+typedef struct {
+    uint32_t recoveries;         /* bus found held (or after a timeout/error) and freed: STATUS */
+    uint32_t recovery_failures;  /* SDA or SCL still held after the recovery sequence */
+    uint32_t spurious_berr;      /* BERR flags cleared and ignored (ES0287) */
+    uint32_t ev_storms;          /* event-interrupt storms ended (BTF held with SCL low) */
+} port_i2c_stats_t;
+extern volatile port_i2c_stats_t g_port_i2c_stats;
+
 void port_motor_init(void);
 /* main loop, every tick: extend the 16-bit encoder counters. */
 void port_encoder_update(void);

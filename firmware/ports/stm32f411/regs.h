@@ -203,6 +203,7 @@ typedef struct {
 #define I2C_CR1_START   (1u << 8)
 #define I2C_CR1_STOP    (1u << 9)
 #define I2C_CR1_ACK     (1u << 10)
+#define I2C_CR1_POS     (1u << 11)
 #define I2C_CR1_SWRST   (1u << 15)
 #define I2C_CR2_FREQ_MASK 0x3Fu
 #define I2C_CR2_ITERREN (1u << 8)

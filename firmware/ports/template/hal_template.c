@@ -73,6 +73,13 @@ hal_i2c_status_t hal_i2c_poll(void)
     return HAL_I2C_NACK;
 }
 
+/* Count each time the bus was found held (SDA low after a reset, a locked BUSY flag) and
+ * freed by clocking SCL and a STOP; see ports/stm32f411/i2c.c for a full recovery. */
+uint32_t hal_i2c_recoveries(void)
+{
+    return 0;
+}
+
 /* Drive the H-bridge direction/standby/LED pin (board.h maps hal_pin_t to a GPIO). */
 void hal_gpio_write(hal_pin_t pin, bool level)
 {
