@@ -137,10 +137,12 @@ $(FW_OUT)/host/flash_config_test: $(ROOT)/tests/qemu/host_flash_config.c $(FW_PO
 	@mkdir -p $(dir $@)
 	$(HOST_CC) -std=c11 -Wall -Wextra -Werror -O2 -g $(FW_INCLUDES) -I$(FW_PORT_DIR) \
 	  $(ROOT)/tests/qemu/host_flash_config.c $(FW_PORT_DIR)/flash_config.c -o $@
-$(FW_OUT)/host/isr_test: $(ROOT)/tests/qemu/host_port_isr.c $(FW_PORT_DIR)/i2c.c $(FW_PORT_DIR)/uart.c $(FW_PORT_HDRS)
+FW_ISR_TEST_SRCS := $(ROOT)/tests/qemu/host_port_isr.c $(ROOT)/tests/qemu/fake_i2c_bus.c \
+                    $(FW_PORT_DIR)/i2c.c $(FW_PORT_DIR)/uart.c
+$(FW_OUT)/host/isr_test: $(FW_ISR_TEST_SRCS) $(ROOT)/tests/qemu/fake_i2c_bus.h $(FW_PORT_HDRS)
 	@mkdir -p $(dir $@)
 	$(HOST_CC) -std=c11 -Wall -Wextra -Werror -O2 -g $(FW_INCLUDES) -I$(FW_PORT_DIR) \
-	  $(ROOT)/tests/qemu/host_port_isr.c $(FW_PORT_DIR)/i2c.c $(FW_PORT_DIR)/uart.c -o $@
+	  $(FW_ISR_TEST_SRCS) -o $@
 
 fw-port-host-test: $(FW_PORT_HOST_TESTS)
 	@rm -f $(FW_OUT)/host/results.txt; bad=0; for t in $(FW_PORT_HOST_TESTS); do \
