@@ -52,6 +52,7 @@ FW_FLASH_MAX  := 32768
 FW_RAM_MAX    := 8192
 ARM_SIZE      := arm-none-eabi-size
 ARM_OBJCOPY   := arm-none-eabi-objcopy
+ARM_OBJDUMP   := arm-none-eabi-objdump
 ARM_CPU       := -mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16
 ARM_CFLAGS    := -std=c11 -Wall -Wextra -Werror -Os -g3 $(ARM_CPU) --specs=nano.specs \
                  -ffunction-sections -fdata-sections -fno-common -MMD -MP
@@ -90,6 +91,16 @@ $(FW_IMAGE).bin: $(FW_IMAGE).elf
 $(FW_IMAGE).hex: $(FW_IMAGE).elf
 	$(ARM_OBJCOPY) -O ihex $< $@
 
+# What `make flash` writes: sector 0 and the rest as two .bin files, each at its own
+# address, so that no tool fills or erases sector 1 (the configuration) between them.
+# <image>.segments lists "ADDRESS FILE" per line (flash.sh and host/flashing.py read it).
+$(FW_IMAGE).segments: $(FW_IMAGE).elf
+	$(ARM_OBJCOPY) -O binary -j .isr_vector $< $(FW_IMAGE).s0.bin
+	$(ARM_OBJCOPY) -O binary --gap-fill 0xFF -R .isr_vector $< $(FW_IMAGE).app.bin
+	$(ARM_OBJDUMP) -h $< | awk -v s0=$(notdir $(FW_IMAGE)).s0.bin -v app=$(notdir $(FW_IMAGE)).app.bin \
+	  '$$2 == ".isr_vector" { a0 = $$5 } $$2 == ".text" { a1 = $$5 } \
+	   END { if (a0 == "" || a1 == "") exit 1; printf "0x%s %s\n0x%s %s\n", a0, s0, a1, app }' > $@
+
 # Prints the size and fails when flash (text+data) or static RAM (data+bss) is over budget.
 define fw_budget
 	@$(ARM_SIZE) $(1) | awk -v name=$(notdir $(1)) -v fmax=$(FW_FLASH_MAX) -v rmax=$(FW_RAM_MAX) \
@@ -100,7 +111,7 @@ define fw_budget
 	      printf "!!! %s is over budget: flash %d/%d B, RAM %d/%d B\n", name, flash, fmax, ram, rmax; exit 1 } }'
 endef
 
-firmware: $(FW_IMAGE).elf $(FW_IMAGE).bin $(FW_IMAGE).hex $(FW_QEMU_ELF)
+firmware: $(FW_IMAGE).elf $(FW_IMAGE).bin $(FW_IMAGE).hex $(FW_IMAGE).segments $(FW_QEMU_ELF)
 	$(call fw_budget,$(FW_IMAGE).elf)
 	$(call fw_budget,$(FW_QEMU_ELF))
 

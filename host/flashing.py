@@ -1,9 +1,13 @@
 """Flash the Nucleo-F411RE: build the image if needed, write it, verify, reconnect.
 
-Probes: ``openocd`` (ST-Link, ``program ... verify reset``), ``st-flash`` (stlink-tools,
-writes and verifies), ``dfu`` (``dfu-util`` through the STM32 system bootloader,
-BOOT0 high). ``auto`` takes the first tool that is installed. Every failure is one
-``DeviceError``/``UsageError`` line with a hint.
+Probes: ``openocd`` (ST-Link, ``program FILE ADDR verify`` per segment, then reset),
+``st-flash`` (stlink-tools, ``write FILE ADDR`` per segment, each verified), ``dfu``
+(``dfu-util`` through the STM32 system bootloader, BOOT0 high). ``auto`` takes the first
+tool that is installed. openocd and st-flash write the segments ``make firmware`` lists in
+``<image>.segments`` (sector 0, and the rest from sector 2), each as a .bin at its own
+address, so neither erases sector 1, the stored configuration (as ``make flash`` does,
+firmware/ports/stm32f411/flash.sh). Every failure is one ``DeviceError``/``UsageError``
+line with a hint.
 """
 
 from __future__ import annotations
@@ -34,10 +38,33 @@ class FlashResult:
 
 
 def image_paths() -> tuple[Path, Path]:
-    """The ELF (openocd) and the Intel hex (st-flash). The hex holds only the loaded
-    sections, so writing it leaves the configuration sector (sector 1) alone; a flat .bin
-    would cover that sector and erase the stored configuration."""
-    return IMAGE_STEM.with_suffix(".elf"), IMAGE_STEM.with_suffix(".hex")
+    """The ELF (what was built) and the segment list (what openocd and st-flash write).
+    A single .hex or .elf is not safe: st-flash writes a hex as one image from its lowest to
+    its highest address, 0xFF-filling sector 1, and OpenOCD before 0.11 pads and erases the
+    gap between two sections of a bank; a flat .bin covers sector 1 too."""
+    return IMAGE_STEM.with_suffix(".elf"), IMAGE_STEM.with_suffix(".segments")
+
+
+def segments(manifest: Path) -> list[tuple[int, Path]]:
+    """``<image>.segments``: one ``ADDRESS FILE`` line per flash segment (a .bin beside it)."""
+    out = []
+    for line in manifest.read_text().splitlines():
+        parts = line.split()
+        if not parts:
+            continue
+        try:
+            if len(parts) != 2:
+                raise ValueError(line)
+            out.append((int(parts[0], 16), manifest.parent / parts[1]))
+        except ValueError:
+            raise DeviceError(f"{manifest}: bad segment line {line!r}",
+                              "run `make firmware` to write it again") from None
+    if not out:
+        raise DeviceError(f"{manifest} lists no segment", "run `make firmware` to write it again")
+    missing = [str(f) for _, f in out if not f.exists()]
+    if missing:
+        raise UsageError(f"no firmware image at {', '.join(missing)}", "run `make firmware` first")
+    return out
 
 
 def build(make: str = "make") -> None:
@@ -78,16 +105,20 @@ def choose_probe(probe: str) -> str:
                       "or use --probe dfu with dfu-util and BOOT0 high")
 
 
-def command(probe: str, elf: Path, binary: Path) -> list[str]:
+def commands(probe: str, segs: list[tuple[int, Path]], flat_bin: Path) -> list[list[str]]:
+    """The tool invocations that write the image, in order (the last one resets)."""
     if probe == "openocd":
-        return ["openocd", "-f", "interface/stlink.cfg", "-f", "target/stm32f4x.cfg",
-                "-c", f"program {elf} verify reset exit"]
+        cmd = ["openocd", "-f", "interface/stlink.cfg", "-f", "target/stm32f4x.cfg"]
+        for i, (addr, f) in enumerate(segs):
+            cmd += ["-c", f"program {f} {addr:#010x} verify"
+                    + (" reset exit" if i == len(segs) - 1 else "")]
+        return [cmd]
     if probe == "st-flash":
-        return ["st-flash", "--reset", "--format", "ihex", "write", str(binary)]
+        return [["st-flash", *(["--reset"] if i == len(segs) - 1 else []), "write", str(f),
+                 f"{addr:#010x}"] for i, (addr, f) in enumerate(segs)]
     # dfu-util writes a flat image from FLASH_ADDR, across the configuration sector:
     # the device then starts with defaults (config_defaulted); the flash command says so.
-    return ["dfu-util", "-a", "0", "-s", f"{FLASH_ADDR}:leave", "-D",
-            str(binary.with_suffix(".bin"))]
+    return [["dfu-util", "-a", "0", "-s", f"{FLASH_ADDR}:leave", "-D", str(flat_bin)]]
 
 
 def flash(probe: str = "auto", build_first: bool = True) -> FlashResult:
@@ -95,11 +126,17 @@ def flash(probe: str = "auto", build_first: bool = True) -> FlashResult:
     probe = choose_probe(probe)
     if build_first:
         build()
-    elf, binary = image_paths()
-    for p in (elf, binary):
+    elf, manifest = image_paths()
+    flat_bin = IMAGE_STEM.with_suffix(".bin")
+    for p in (elf, manifest) if probe != "dfu" else (elf, flat_bin):
         if not p.exists():
             raise UsageError(f"no firmware image at {p}", "run `make firmware` first")
-    cmd = command(probe, elf, binary)
+    segs = segments(manifest) if probe != "dfu" else []
+    out = "".join(_run(probe, cmd) for cmd in commands(probe, segs, flat_bin))
+    return FlashResult(probe, elf if probe != "dfu" else flat_bin, out)
+
+
+def _run(probe: str, cmd: list[str]) -> str:
     try:
         proc = subprocess.run(cmd, capture_output=True, text=True, timeout=_TIMEOUT_S,
                               env=dict(os.environ, LC_ALL="C"))
@@ -110,8 +147,7 @@ def flash(probe: str = "auto", build_first: bool = True) -> FlashResult:
     if proc.returncode != 0 or _failed(probe, out):
         raise DeviceError(f"{cmd[0]} could not flash the board: {_reason(probe, out)}",
                           _probe_hint(probe))
-    image = {"openocd": elf, "st-flash": binary}.get(probe, binary.with_suffix(".bin"))
-    return FlashResult(probe, image, out)
+    return out
 
 
 def _failed(probe: str, out: str) -> bool:

@@ -80,8 +80,10 @@ def _tool(bindir: Path, name: str, script: str) -> None:
 def image(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     stem = tmp_path / "fw" / "manduca-nucleo-f411re"
     stem.parent.mkdir()
-    for ext in (".elf", ".hex", ".bin"):  # what `make firmware` writes
+    for ext in (".elf", ".hex", ".bin", ".s0.bin", ".app.bin"):  # what `make firmware` writes
         stem.with_suffix(ext).write_bytes(b"\x00" * 16)
+    stem.with_suffix(".segments").write_text(f"0x08000000 {stem.name}.s0.bin\n"
+                                             f"0x08008000 {stem.name}.app.bin\n")
     monkeypatch.setattr(flashing, "IMAGE_STEM", stem)
     return stem
 
@@ -99,8 +101,10 @@ def test_flash_with_openocd_verifies_reconnects_and_prints_info(
     assert code == 0, err
     assert "flashed and verified manduca-nucleo-f411re.elf with openocd" in out
     assert "firmware 0.1.0 (fake)" in out and "schema 0x" in out
-    cmd = flashing.command("openocd", image.with_suffix(".elf"), image.with_suffix(".bin"))
-    assert "verify" in cmd[-1] and "program" in cmd[-1]
+    segs = flashing.segments(image.with_suffix(".segments"))
+    [cmd] = flashing.commands("openocd", segs, image.with_suffix(".bin"))
+    assert cmd[-1].endswith("app.bin 0x08008000 verify reset exit")
+    assert cmd[-3].endswith("s0.bin 0x08000000 verify")
 
 
 def test_flash_without_a_probe_is_one_line(image: Path, tmp_path: Path,
@@ -151,11 +155,30 @@ def test_a_failing_build_is_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyP
     assert "make firmware" in e.value.hint
 
 
-def test_st_flash_writes_the_hex_so_the_config_sector_survives(image: Path) -> None:
-    """A flat .bin spans sector 1 (the stored configuration); the Intel hex holds only the
-    loaded sections, so st-flash is given the hex and leaves the configuration alone."""
-    elf, hexfile = flashing.image_paths()
-    assert hexfile.suffix == ".hex"
-    cmd = flashing.command("st-flash", elf, hexfile)
-    assert cmd[-1].endswith(".hex") and cmd[cmd.index("--format") + 1] == "ihex"
-    assert flashing.command("dfu", elf, hexfile)[-1].endswith(".bin")  # dfu needs a flat image
+def test_st_flash_writes_each_segment_at_its_address(image: Path) -> None:
+    """Sector 0 and the rest as two .bin writes, the reset on the last (what they erase and
+    write on the real image: tests/qemu/test_flash_keeps_config.py)."""
+    segs = flashing.segments(flashing.image_paths()[1])
+    cmds = flashing.commands("st-flash", segs, image.with_suffix(".bin"))
+    assert [c[-2:] for c in cmds] == [[str(segs[0][1]), "0x08000000"],
+                                      [str(segs[1][1]), "0x08008000"]]
+    assert ["--reset" in c for c in cmds] == [False, True]
+    [dfu] = flashing.commands("dfu", [], image.with_suffix(".bin"))
+    assert dfu[-1].endswith(".bin")  # dfu needs a flat image
+
+
+@pytest.mark.parametrize("text, match", [
+    ("", "lists no segment"), ("0x08000000\n", "bad segment line"),
+    ("zz manduca-nucleo-f411re.s0.bin\n", "bad segment line"),
+    ("0x08000000 gone.bin\n", "no firmware image"),
+])
+def test_a_bad_segment_list_is_one_line(image: Path, tmp_path: Path, text: str, match: str,
+                                        monkeypatch: pytest.MonkeyPatch) -> None:
+    bindir = tmp_path / "bin"
+    bindir.mkdir()
+    _tool(bindir, "st-flash", "exit 0")
+    monkeypatch.setenv("PATH", f"{bindir}:{os.environ['PATH']}")
+    image.with_suffix(".segments").write_text(text)
+    with pytest.raises((DeviceError, UsageError), match=match) as e:
+        flashing.flash("st-flash", build_first=False)
+    assert "make firmware" in e.value.hint

@@ -1,4 +1,5 @@
-"""Bad paths of `make flash` (firmware/ports/stm32f411/flash.sh) and of the size budget.
+"""Bad paths of `make flash` (firmware/ports/stm32f411/flash.sh) and of the size budget
+(what a good `make flash` erases and writes: test_flash_keeps_config.py).
 
 flash.sh is run directly with fake `openocd` / `st-flash` programs on PATH, so no
 probe or tool is needed; the budget check re-runs `make firmware` with a budget
@@ -30,10 +31,18 @@ def _fake_tool(bindir: Path, name: str, output: str, code: int) -> Path:
     return log
 
 
-def _flash(tmp_path: Path, probe: str, path: str) -> subprocess.CompletedProcess[str]:
+TWO_SEGMENTS = ("0x08000000 manduca-nucleo-f411re.s0.bin\n"
+                "0x08008000 manduca-nucleo-f411re.app.bin\n")
+
+
+def _flash(tmp_path: Path, probe: str, path: str,
+           segments: str | None = TWO_SEGMENTS) -> subprocess.CompletedProcess[str]:
+    """flash.sh on empty image files; `segments` is the list's text (None: no list)."""
     image = tmp_path / "manduca-nucleo-f411re"
-    for ext in (".elf", ".hex"):
+    for ext in (".elf", ".hex", ".s0.bin", ".app.bin"):
         image.with_suffix(ext).write_bytes(b"")
+    if segments is not None:
+        image.with_suffix(".segments").write_text(segments)
     env = {**os.environ, "PATH": path}
     return subprocess.run(["/bin/bash", str(FLASH_SH), probe, str(image), "board/st_nucleo_f4.cfg"],
                           capture_output=True, text=True, env=env, timeout=30)
@@ -79,16 +88,22 @@ def test_openocd_programs_verifies_and_resets(tmp_path: Path) -> None:
     r = _flash(tmp_path, "openocd", f"{bindir}:{os.environ['PATH']}")
     assert r.returncode == 0, r.stderr
     args = log.read_text()
-    assert "program" in args and "manduca-nucleo-f411re.elf verify reset exit" in args
+    assert "s0.bin 0x08000000 verify" in args and "app.bin 0x08008000 verify reset exit" in args
+    # what it erases and writes on the real image: tests/qemu/test_flash_keeps_config.py
 
 
-def test_st_flash_writes_the_hex_so_the_config_sector_survives(tmp_path: Path) -> None:
+@pytest.mark.parametrize("segments, message", [
+    (None, "no "), ("", "lists no segment"), ("0x08000000 missing.bin\n", "is missing"),
+])
+def test_a_missing_or_bad_segment_list_is_one_line(tmp_path: Path, segments: str | None,
+                                                   message: str) -> None:
     bindir = tmp_path / "bin"
     bindir.mkdir()
-    log = _fake_tool(bindir, "st-flash", "Flash written and verified! jolly good!", 0)
-    r = _flash(tmp_path, "st-flash", f"{bindir}:{os.environ['PATH']}")
-    assert r.returncode == 0, r.stderr
-    assert "--format ihex write" in log.read_text() and ".hex" in log.read_text()
+    _fake_tool(bindir, "st-flash", "Flash written and verified! jolly good!", 0)
+    r = _flash(tmp_path, "st-flash", f"{bindir}:{os.environ['PATH']}", segments=segments)
+    assert r.returncode == 1
+    line = _one_line(r.stderr)
+    assert message in line and "make firmware" in line
 
 
 def test_unknown_probe_is_refused(tmp_path: Path) -> None:

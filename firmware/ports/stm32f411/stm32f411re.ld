@@ -6,7 +6,8 @@
  *   sector 1     0x08004000  16 KiB  CONFIGURATION (flash_config.c), never linked into
  *   sectors 2-7  0x08008000 480 KiB  the rest of the image
  * A small sector keeps the erase short (0.5 s max), which stalls the core.
- * Flashing the .elf or .hex leaves sector 1 (the stored configuration) alone.
+ * `make flash` writes the two parts as separate .bin segments (flash.sh) so that no tool
+ * erases sector 1 (the stored configuration) between them; a single .elf/.hex may.
  *
  * The QEMU image uses the same layout (netduinoplus2: 1 MiB flash, 128 KiB SRAM).
  */
