@@ -418,6 +418,8 @@ static page_t *page_of(uintptr_t a)
     return base == PAGE_GPIO ? &s_gpio_pg : base == PAGE_I2C ? &s_i2c_pg : NULL;
 }
 
+#if defined(__x86_64__) && defined(__linux__)
+#define FAKE_TRAPS 1
 static void on_segv(int sig, siginfo_t *si, void *ctx)
 {
     ucontext_t *uc = ctx;
@@ -465,8 +467,14 @@ static void on_trap(int sig, siginfo_t *si, void *ctx)
     }
 }
 
+#endif
+
 bool fake_init(void)
 {
+#ifndef FAKE_TRAPS
+    printf("the I2C bus fake needs x86-64 Linux (page traps and the trap flag)\n");
+    return false;
+#else
     page_t *pages[2] = { &s_gpio_pg, &s_i2c_pg };
     for (int i = 0; i < 2; i++) {
         void *at = mmap((void *)pages[i]->base, 4096, PROT_NONE,
@@ -486,6 +494,7 @@ bool fake_init(void)
     m.scl = m.sda = true;
     fake_scenario_reset();
     return true;
+#endif
 }
 
 void fake_scenario_reset(void)
