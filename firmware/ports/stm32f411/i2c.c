@@ -91,6 +91,15 @@ void port_i2c_init(void)
 
 /* ------------------------------------------------------------------ bus recovery (thread) */
 
+/* Wait us microseconds of hal_micros() (a spin bound too, in case the clock does not move). */
+static void delay_us(uint32_t us)
+{
+    uint64_t t0 = hal_micros();
+    for (uint32_t spins = 0; hal_micros() - t0 < us && spins < us * 100u; spins++) {
+        /* the half period of the recovery clock */
+    }
+}
+
 /* Wait until pin p reads level, at most max_us of hal_micros() (and a spin bound in case
  * the clock does not move); true if it got there. */
 static bool line_wait(board_pin_t p, bool level, uint32_t max_us)
@@ -109,10 +118,7 @@ static bool line_wait(board_pin_t p, bool level, uint32_t max_us)
 static bool line_set(board_pin_t p, bool level)
 {
     gpio_open_drain(p, level);
-    uint64_t t0 = hal_micros();
-    for (uint32_t spins = 0; hal_micros() - t0 < BOARD_I2C_RECOVERY_HALF_US &&
-                             spins < BOARD_I2C_RECOVERY_HALF_US * 100u; spins++) {
-    }
+    delay_us(BOARD_I2C_RECOVERY_HALF_US);
     return line_wait(p, level, BOARD_I2C_LINE_WAIT_US);
 }
 
