@@ -133,7 +133,7 @@ static bool bus_clock_sda_free(void)
     return gpio_read(k_sda);
 }
 
-/* ES0287 2.6 "I2C analog filter may provide wrong value, locking BUSY flag": a transition
+/* ES0287 "I2C analog filter may provide wrong value, locking BUSY flag": a transition
  * on each line in GPIO mode, checked in IDR. On the bus it is a START then a STOP. */
 static bool bus_filter_unlock(void)
 {
@@ -156,6 +156,7 @@ static bool bus_recover(void)
     ok = ok && (I2C1->SR2 & I2C_SR2_BUSY) == 0u;
     if (!ok) {
         g_port_i2c_stats.recovery_failures++;
+        g_i2c.suspect_error = true;        /* the one that finally frees the bus counts */
         return false;
     }
     g_i2c.suspect = false;
