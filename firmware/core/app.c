@@ -9,7 +9,11 @@
  *                      after reset). Clears itself on the next good frame; the
  *                      motors stay off until the next motion command.
  *   transition_timeout a mechanism not done within transition_timeout. Latched.
- *   stall              |duty| > 20 % without encoder progress for stall_ms. Latched.
+ *   stall              |duty| above the dead band (10 %) without encoder progress
+ *                      for stall_ms. Latched.
+ *   runaway            the position moved 0.5 mm against the duty (reversed
+ *                      encoder, swapped motor leads) or, once homed, left
+ *                      [-1 mm, travel + 1 mm] (motor.h). Latched.
  *   sensor             I2C NACK/timeout (3 in a row), wrong WHO_AM_I, a config
  *                      that does not read back, no new data for 50 ms, or 25
  *                      implausible samples in a row (|a| far from 1 g). Latched;
@@ -40,6 +44,7 @@
 app_t g_app;
 
 static void send_fault_event(uint32_t raised, uint8_t mech);
+static void jog_end(uint8_t result);
 
 /* ------------------------------------------------------------------ parameters */
 
@@ -65,6 +70,8 @@ motor_params_t app_motor_params(uint8_t m)
     p.open_loop_ms = (uint32_t)config_get(c, CFG_OPEN_LOOP_MS, m);
     p.travel = (int32_t)(config_get(c, CFG_TENDON_TRAVEL, m) * (float)MOTOR_COUNTS_PER_MM);
     p.stall_ms = (uint32_t)config_get(c, CFG_STALL_MS, 0);
+    p.enc_sign = config_get(c, CFG_ENCODER_SIGN, m) < 0.0f ? -1 : 1;
+    p.polarity = config_get(c, CFG_MOTOR_POLARITY, m) < 0.0f ? -1 : 1;
     return p;
 }
 
@@ -114,7 +121,7 @@ void app_log(uint8_t level, const char *fmt, ...)
 
 bool app_moving(void)
 {
-    return g_app.tr.active || g_app.gait.active || g_app.cal.phase != CAL_NONE;
+    return g_app.tr.active || g_app.gait.active || g_app.cal.phase != CAL_NONE || g_app.jog.active;
 }
 
 uint8_t app_mode(void)
@@ -127,6 +134,9 @@ uint8_t app_mode(void)
     }
     if (g_app.gait.active) {
         return MODE_GAIT;
+    }
+    if (g_app.jog.active) {
+        return MODE_JOG;
     }
     return g_app.tr.active ? MODE_TRANSITION : MODE_IDLE;
 }
@@ -327,6 +337,73 @@ void app_stop(void)
         }
         transition_end(RESULT_STOPPED);
     }
+    if (g_app.jog.active) {
+        motor_off(&g_app.motor[g_app.jog.m], false);
+        jog_end(RESULT_STOPPED);
+    }
+}
+
+/* ------------------------------------------------------------------ jog (bring-up) */
+
+void app_start_jog(uint8_t m, int32_t delta_counts)
+{
+    jog_t *j = &g_app.jog;
+    if (!hbridge_enabled()) {
+        hbridge_enable();
+    }
+    g_app.state = APP_STATE_UNKNOWN;
+    behaviour_idle(&g_app.beh[m], &g_app.motor[m], false);
+    g_app.beh[m].target = BEHAVIOUR_UNKNOWN;
+    *j = (jog_t){0};
+    j->active = true;
+    j->m = m;
+    j->start_pos = g_app.motor[m].pos;
+    j->target = j->start_pos + delta_counts;
+    j->psi_start = app_psi_cdeg(m);
+    j->start_ms = g_app.now_ms;
+    motor_goto(&g_app.motor[m], j->target, g_app.now_ms);
+}
+
+static void jog_end(uint8_t result)
+{
+    jog_t *j = &g_app.jog;
+    if (!j->active) {
+        return;
+    }
+    j->active = false;
+    msg_jog_done_t msg = {0};
+    msg.mech = (uint8_t)(j->m + 1u);
+    msg.result = result;
+    msg.moved = g_app.motor[j->m].pos - j->start_pos;
+    msg.psi_start_cdeg = j->psi_start;
+    msg.psi_end_cdeg = app_psi_cdeg(j->m);
+    msg.t_ms = g_app.now_ms;
+    uint8_t payload[MANDUCA_MAX_PAYLOAD];
+    int n = msg_jog_done_encode(&msg, payload, sizeof(payload));
+    if (n >= 0) {
+        link_event(&g_app.link, MSG_JOG_DONE, payload, (size_t)n);
+    }
+}
+
+static void jog_tick(void)
+{
+    jog_t *j = &g_app.jog;
+    motor_t *mo = &g_app.motor[j->m];
+    if (!j->active) {
+        return;
+    }
+    if (j->braking) {
+        if (g_app.now_ms - j->brake_ms >= APP_JOG_SETTLE_MS) {
+            jog_end(RESULT_OK);
+        }
+    } else if (motor_at(mo, j->target)) {
+        motor_off(mo, false);
+        j->braking = true;
+        j->brake_ms = g_app.now_ms;
+    } else if (g_app.now_ms - j->start_ms >= APP_JOG_TIMEOUT_MS) {
+        motor_off(mo, false);
+        jog_end(RESULT_TIMEOUT);
+    }
 }
 
 /* ------------------------------------------------------------------ calibration */
@@ -352,6 +429,183 @@ static void cal_end(uint8_t result)
     }
 }
 
+/* ------------------------------------------------------------------ homing
+ *
+ * After a reset the encoder count starts at 0 wherever the motor stood: a reset
+ * mid-stroke would make a wound tendon the new rest. So the first CALIBRATE after
+ * a reset (g_app.homed false) finds each tendon's slack end by the contact angle
+ * before it zeroes anything:
+ *   1. HOME_WAIT: every sensor delivers (bounded by APP_CAL_WAIT_MS);
+ *   2. HOME_UNWIND: every motor unwinds at APP_HOME_UNWIND_DUTY until each one
+ *      has unwound APP_HOME_PLATEAU counts (1 mm) since its psi last fell by
+ *      APP_HOME_FLAT_DEG. A wound tendon bends the body and both capsules tilt
+ *      (on the emulator 4.5 deg/mm at its own end, 2.5 at the other): psi flat at
+ *      both ends while both motors unwind means both tendons are slack. Any
+ *      psi is only compared with itself, so no stored rest angle is needed;
+ *   3. per mechanism, HOME_FLOOR: braked APP_HOME_SETTLE_MS, psi averaged
+ *      APP_HOME_FLOOR_MS (the floor); HOME_TAKEUP: wind at APP_HOME_TAKEUP_DUTY
+ *      until psi is APP_HOME_RISE1_DEG and then APP_HOME_RISE2_DEG above the
+ *      floor; the line through the two points meets the floor at the slack end,
+ *      less the angle's lag (APP_HOME_LAG_MS at the take-up speed). That point
+ *      becomes position 0;
+ *   4. back to 0 and the usual calibration (CAL_RELAX, CAL_SETTLE, CAL_AVERAGE).
+ * Bounded: an unwind or take-up longer than travel + plateau + APP_HOME_EXTRA
+ * ends CALIBRATION_DONE travel_limit with a LOG line saying which. Stall and
+ * runaway stay armed throughout (a reversed motor or encoder faults here too).
+ * CALIBRATE is refused (NACK cannot_home) before it starts when a mechanism has
+ * no encoder: then the slack end cannot be measured. A CALIBRATE once homed
+ * since the reset unwinds to 0 as before (fast).
+ */
+
+#define APP_HOME_LAG_MS 30.0f /* psi lags the tendon: the 400 Hz low-pass (alpha 0.2: 10 ms)
+                                 and the body's own relaxation (emulator 20 ms) */
+
+bool app_can_home(void)
+{
+    if (g_app.homed) {
+        return true;
+    }
+    for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
+        if (!g_app.par.mech[m].motor.has_encoder) {
+            return false;
+        }
+    }
+    return true;
+}
+
+static void motors_brake(void)
+{
+    for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
+        motor_off(&g_app.motor[m], false);
+    }
+}
+
+static void cal_phase(cal_phase_t phase)
+{
+    g_app.cal.phase = phase;
+    g_app.cal.phase_ms = g_app.now_ms;
+}
+
+static void home_fail(uint8_t m, const char *why)
+{
+    motors_brake();
+    app_log(LOG_LEVEL_ERROR, "homing failed: mech %u: %s", (uint32_t)(m + 1u), why);
+    cal_end(RESULT_TRAVEL_LIMIT);
+}
+
+static int32_t home_limit(uint8_t m)
+{
+    return g_app.par.mech[m].motor.travel + APP_HOME_PLATEAU + APP_HOME_EXTRA;
+}
+
+static void home_unwind_start(void)
+{
+    home_t *h = &g_app.cal.home;
+    for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
+        h->start[m] = h->flat_pos[m] = g_app.motor[m].pos;
+        h->flat_psi[m] = estimator_psi(&g_app.est[m]);
+        motor_drive(&g_app.motor[m], -APP_HOME_UNWIND_DUTY, g_app.now_ms);
+    }
+    cal_phase(CAL_HOME_UNWIND);
+}
+
+static void home_floor_start(uint8_t m)
+{
+    home_t *h = &g_app.cal.home;
+    h->mech = m;
+    h->floor_sum = 0.0f;
+    h->floor_n = 0;
+    cal_phase(CAL_HOME_FLOOR);
+}
+
+static void home_unwind_tick(void)
+{
+    home_t *h = &g_app.cal.home;
+    bool all_flat = true;
+    for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
+        int32_t pos = g_app.motor[m].pos;
+        float psi = estimator_psi(&g_app.est[m]);
+        if (psi < h->flat_psi[m] - APP_HOME_FLAT_DEG) {
+            h->flat_psi[m] = psi;
+            h->flat_pos[m] = pos;
+        }
+        all_flat = all_flat && h->flat_pos[m] - pos >= APP_HOME_PLATEAU;
+        if (h->start[m] - pos > home_limit(m)) {
+            home_fail(m, "the contact angle kept falling over more than the stroke");
+            return;
+        }
+    }
+    if (all_flat) {
+        motors_brake();
+        home_floor_start(0);
+    }
+}
+
+static void home_floor_tick(uint32_t in_phase)
+{
+    home_t *h = &g_app.cal.home;
+    if (in_phase < APP_HOME_SETTLE_MS) {
+        return;
+    }
+    h->floor_sum += estimator_psi(&g_app.est[h->mech]);
+    h->floor_n++;
+    if (in_phase < APP_HOME_SETTLE_MS + APP_HOME_FLOOR_MS) {
+        return;
+    }
+    h->floor = h->floor_sum / (float)h->floor_n;
+    h->start[h->mech] = g_app.motor[h->mech].pos;
+    h->have_p1 = false;
+    motor_drive(&g_app.motor[h->mech], APP_HOME_TAKEUP_DUTY, g_app.now_ms);
+    cal_phase(CAL_HOME_TAKEUP);
+}
+
+/* the slack end, in the counts of now: the line through (p1, RISE1) and (p2, RISE2)
+ * meets the floor, less the lag of psi at the take-up speed */
+static int32_t home_slack_end(const home_t *h, int32_t p2)
+{
+    float dp = (float)(p2 - h->p1);
+    uint32_t dt = g_app.now_ms - h->t1_ms;
+    float speed = dt > 0u ? dp / (float)dt : 0.0f; /* counts per ms */
+    float end = (float)h->p1 - dp * APP_HOME_RISE1_DEG / (APP_HOME_RISE2_DEG - APP_HOME_RISE1_DEG) -
+                speed * APP_HOME_LAG_MS;
+    return (int32_t)(end < 0.0f ? end - 0.5f : end + 0.5f);
+}
+
+static void home_done(void)
+{
+    g_app.homed = true;
+    for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
+        motor_window(&g_app.motor[m], true);
+        motor_goto(&g_app.motor[m], 0, g_app.now_ms); /* to the slack end */
+    }
+    app_log(LOG_LEVEL_INFO, "homed: slack ends found");
+    cal_phase(CAL_RELAX);
+}
+
+static void home_takeup_tick(void)
+{
+    home_t *h = &g_app.cal.home;
+    uint8_t m = h->mech;
+    motor_t *mo = &g_app.motor[m];
+    float rise = estimator_psi(&g_app.est[m]) - h->floor;
+    if (!h->have_p1 && rise > APP_HOME_RISE1_DEG) {
+        h->have_p1 = true;
+        h->p1 = mo->pos;
+        h->t1_ms = g_app.now_ms;
+    } else if (h->have_p1 && rise > APP_HOME_RISE2_DEG) {
+        int32_t p2 = mo->pos;
+        motor_off(mo, false);
+        motor_set_position(mo, &g_app.par.mech[m].motor, p2 - home_slack_end(h, p2));
+        if (m + 1u < APP_MECHANISMS) {
+            home_floor_start((uint8_t)(m + 1u));
+        } else {
+            home_done();
+        }
+    } else if (mo->pos - h->start[m] > home_limit(m)) {
+        home_fail(m, "winding did not raise the contact angle (tendon loose? sensor on the wrong end?)");
+    }
+}
+
 void app_start_calibration(void)
 {
     cal_t *c = &g_app.cal;
@@ -364,13 +618,13 @@ void app_start_calibration(void)
     for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
         g_app.beh[m].phase = BEH_IDLE;
         g_app.beh[m].target = BEHAVIOUR_UNKNOWN;
-        if (g_app.calibrated) {
-            motor_goto(&g_app.motor[m], 0, g_app.now_ms); /* unwind to the last rest */
+        if (g_app.homed) {
+            motor_goto(&g_app.motor[m], 0, g_app.now_ms); /* unwind to the slack end */
         } else {
-            motor_off(&g_app.motor[m], true);
+            motor_off(&g_app.motor[m], false);
         }
     }
-    c->phase = g_app.calibrated ? CAL_RELAX : CAL_SETTLE;
+    c->phase = g_app.homed ? CAL_RELAX : CAL_HOME_WAIT;
     g_app.calibrated = false;
 }
 
@@ -420,7 +674,20 @@ static void cal_tick(void)
 {
     cal_t *c = &g_app.cal;
     uint32_t in_phase = g_app.now_ms - c->phase_ms;
-    if (c->phase == CAL_RELAX) {
+    if (c->phase == CAL_HOME_WAIT) {
+        if (sensors_primed()) {
+            home_unwind_start();
+        } else if (in_phase >= APP_CAL_WAIT_MS) {
+            app_log(LOG_LEVEL_ERROR, "homing failed: a sensor delivers no samples");
+            cal_end(RESULT_SENSOR_FAULT);
+        }
+    } else if (c->phase == CAL_HOME_UNWIND) {
+        home_unwind_tick();
+    } else if (c->phase == CAL_HOME_FLOOR) {
+        home_floor_tick(in_phase);
+    } else if (c->phase == CAL_HOME_TAKEUP) {
+        home_takeup_tick();
+    } else if (c->phase == CAL_RELAX) {
         bool all_home = true;
         uint32_t limit = 0;
         for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
@@ -461,6 +728,9 @@ static uint8_t result_for(uint32_t bits)
     }
     if (bits & (1u << FAULT_BIT_TRANSITION_TIMEOUT)) {
         return RESULT_TIMEOUT;
+    }
+    if (bits & (1u << FAULT_BIT_RUNAWAY)) {
+        return RESULT_RUNAWAY;
     }
     if (bits & (1u << FAULT_BIT_STALL)) {
         return RESULT_STALL;
@@ -503,6 +773,7 @@ void app_fault_raise(uint32_t bits, uint8_t mech, const char *why)
     transition_end(result);
     gait_end(result);
     cal_end(result);
+    jog_end(result);
 }
 
 void app_estop(void)
@@ -632,10 +903,15 @@ static void motion_tick(void)
     }
     for (uint8_t m = 0; m < APP_MECHANISMS; m++) {
         motor_step(&g_app.motor[m], &g_app.par.mech[m].motor, g_app.now_ms);
-        if (g_app.motor[m].stalled) {
+        if (g_app.motor[m].runaway) {
+            app_fault_raise(1u << FAULT_BIT_RUNAWAY, (uint8_t)(m + 1u),
+                            "runaway: the tendon moved against the duty or out of its stroke "
+                            "(encoder_sign, motor_polarity)");
+        } else if (g_app.motor[m].stalled) {
             app_fault_raise(1u << FAULT_BIT_STALL, (uint8_t)(m + 1u), "stall: duty without encoder progress");
         }
     }
+    jog_tick();
     transition_tick();
     gait_tick();
 }
@@ -741,6 +1017,10 @@ uint8_t app_check_param(uint8_t param, uint8_t mech, float value, uint8_t *field
     if (err != 0u) {
         return err;
     }
+    if ((param == CFG_ENCODER_SIGN || param == CFG_MOTOR_POLARITY) && value == 0.0f) {
+        *field = 2; /* a sign: -1 or +1 */
+        return ERR_OUT_OF_RANGE;
+    }
     if (param == CFG_HAS_ENCODER && value >= 0.5f && !(g_app.capabilities & (1u << CAPABILITY_ENCODERS))) {
         *field = 2;
         return ERR_NOT_SUPPORTED;
@@ -764,6 +1044,12 @@ void app_apply_param(uint8_t param, uint8_t mech, float value)
     if (param == CFG_SENSOR_AXES) { /* the rest angle was measured in the old axes */
         estimator_reset(&g_app.est[m]);
         g_app.calibrated = false;
+    } else if (param == CFG_ENCODER_SIGN) { /* the position counted the other way: unknown now */
+        g_app.calibrated = false;
+        g_app.homed = false;
+        for (uint8_t k = 0; k < APP_MECHANISMS; k++) {
+            motor_window(&g_app.motor[k], false);
+        }
     } else if (param == CFG_MECH_TYPE) {
         g_app.beh[m].measured = BEHAVIOUR_UNKNOWN;
     } else if (param == CFG_HAS_ENCODER) {

@@ -22,6 +22,12 @@
  * the command is accepted and the calibration waits for the samples after its
  * settle time (at most APP_CAL_WAIT_MS more). A sensor that then turns out to be
  * missing ends it with CALIBRATION_DONE sensor_fault (and its FAULT event).
+ * Not homed since the reset and a mechanism without an encoder: cannot_home
+ * (the slack end cannot be found, app.c "Homing").
+ *
+ * JOG: mech over M -> out_of_range field 0; delta 0, or an end outside
+ * [0, tendon travel] -> out_of_range field 1; then busy / fault_active /
+ * not_calibrated like SET_STATE.
  */
 #include <string.h>
 
@@ -264,6 +270,8 @@ static void on_calibrate(const req_t *r)
         nack(r, ERR_CALIBRATION_FAILED, MSG_FIELD_NONE, app_sensor_fault_mask());
     } else if (blocking) {
         nack(r, ERR_FAULT_ACTIVE, MSG_FIELD_NONE, (uint16_t)blocking); /* latched: CLEAR_FAULT first */
+    } else if (!app_can_home()) {
+        nack(r, ERR_CANNOT_HOME, MSG_FIELD_NONE, 0);
     } else {
         ack(r);
         app_start_calibration();
@@ -330,6 +338,36 @@ static void on_run_gait(const req_t *r, const frame_t *f)
     app_start_gait(in.states, in.states_count, in.cycles, in.dwell_ms);
 }
 
+static void on_jog(const req_t *r, const frame_t *f)
+{
+    msg_jog_t in;
+    if (undecodable(r, f, msg_jog_decode(&in, f->payload, f->len))) {
+        return;
+    }
+    uint8_t field = msg_jog_check(&in);
+    if (field == MSG_FIELD_NONE && in.mech > APP_MECHANISMS) {
+        field = 0;
+    } else if (field == MSG_FIELD_NONE && in.delta_um == 0) {
+        field = 1;
+    }
+    if (field != MSG_FIELD_NONE) {
+        nack(r, ERR_OUT_OF_RANGE, field, 0);
+        return;
+    }
+    if (motion_refused(r)) {
+        return;
+    }
+    uint8_t m = (uint8_t)(in.mech - 1u);
+    int32_t delta = (int32_t)in.delta_um * MOTOR_COUNTS_PER_MM / 1000;
+    int32_t end = g_app.motor[m].pos + delta;
+    if (delta == 0 || end < 0 || end > g_app.par.mech[m].motor.travel) {
+        nack(r, ERR_OUT_OF_RANGE, 1, 0);
+        return;
+    }
+    ack(r);
+    app_start_jog(m, delta);
+}
+
 static void execute(const req_t *r, const frame_t *f)
 {
     switch (f->msg_id) {
@@ -346,6 +384,7 @@ static void execute(const req_t *r, const frame_t *f)
     case MSG_STOP: ack(r); app_stop(); return;
     case MSG_ESTOP: ack(r); app_estop(); return;
     case MSG_CLEAR_FAULT: ack(r); app_clear_faults(); return;
+    case MSG_JOG: on_jog(r, f); return;
     default:
         g_app.dec.cnt.unknown++;
         nack(r, ERR_UNKNOWN_MESSAGE, MSG_FIELD_NONE, f->msg_id);

@@ -26,8 +26,20 @@
  * proportion to the duty, so a full stroke lasts open_loop_ms.
  * Slew: |duty| grows by at most MOTOR_SLEW per ms; it drops at once (a stop is
  * never delayed) and a reversal passes through zero.
- * Stall (encoder only): |duty| > 20 % while the encoder moves less than
- * MOTOR_STALL_PROGRESS counts for stall_ms.
+ * Stall (encoder only): |duty| above the dead band (MOTOR_DEAD_BAND, 10 %)
+ * while the encoder moves less than MOTOR_STALL_PROGRESS counts for stall_ms.
+ * Every duty the position law commands (>= MOTOR_MIN_DUTY) is above it, so a
+ * motor held at 15-20 % against a jam faults like one at full duty.
+ * Runaway (encoder only; latched until motor_goto/motor_drive/motor_off):
+ *  - direction: while |duty| is above the dead band, the position moves
+ *    MOTOR_RUNAWAY_COUNTS against the duty's sign (from the furthest point it
+ *    reached the right way): a reversed encoder or swapped motor leads. At full
+ *    duty that is ~40-60 ms after the start, well inside 100 ms;
+ *  - window: once the zero is known (motor_window), a driven motor whose
+ *    position leaves [-MOTOR_RUNAWAY_MARGIN, travel + MOTOR_RUNAWAY_MARGIN].
+ * Direction: enc_sign multiplies the raw count (position = enc_sign x (raw -
+ * offset)), polarity the duty written to the bridge; both +-1 (config
+ * encoder_sign, motor_polarity), so duty and position keep "+ winds".
  */
 #ifndef MANDUCA_MOTOR_H
 #define MANDUCA_MOTOR_H
@@ -42,8 +54,11 @@
 #define MOTOR_KP_PERMILLE     5     /* per mille of duty per count of error */
 #define MOTOR_MIN_DUTY        150   /* per mille: below this a geared RE10 does not turn */
 #define MOTOR_SLEW            20    /* per mille per ms: 0 -> 90 % in 45 ms */
-#define MOTOR_STALL_DUTY      200   /* per mille (20 %, schema stall_ms doc) */
+#define MOTOR_DEAD_BAND       100   /* per mille: at or below it the bridge + gearhead do not turn
+                                       (schema stall_ms doc); stall and runaway look above it */
 #define MOTOR_STALL_PROGRESS  4     /* counts */
+#define MOTOR_RUNAWAY_COUNTS  100   /* counts (0.5 mm) against the duty: runaway */
+#define MOTOR_RUNAWAY_MARGIN  200   /* counts (1 mm) beyond [0, travel]: runaway */
 
 typedef struct {
     int16_t duty_limit;   /* per mille */
@@ -51,9 +66,11 @@ typedef struct {
     uint32_t open_loop_ms;
     int32_t travel;       /* counts */
     uint32_t stall_ms;
+    int8_t enc_sign;      /* +1 / -1: config encoder_sign */
+    int8_t polarity;      /* +1 / -1: config motor_polarity */
 } motor_params_t;
 
-typedef enum { MOTOR_OFF = 0, MOTOR_POSITION } motor_mode_t;
+typedef enum { MOTOR_OFF = 0, MOTOR_POSITION, MOTOR_DUTY } motor_mode_t;
 
 typedef struct {
     uint8_t ch;
@@ -67,7 +84,11 @@ typedef struct {
     int32_t progress_pos;
     uint32_t progress_ms;
     uint32_t last_ms;
-    bool stalled;          /* latched until motor_goto/motor_off */
+    int16_t drive_duty;    /* MOTOR_DUTY: the duty asked for, per mille */
+    int32_t away_ref;      /* furthest position reached the way the duty drives */
+    bool window;           /* the zero is known: the position window is checked */
+    bool stalled;          /* latched until motor_goto/motor_drive/motor_off */
+    bool runaway;          /* latched until motor_goto/motor_drive/motor_off */
 } motor_t;
 
 void motor_init(motor_t *m, uint8_t ch, uint32_t now_ms);
@@ -75,13 +96,25 @@ void motor_init(motor_t *m, uint8_t ch, uint32_t now_ms);
 /* Declare the current position as 0 (CALIBRATE). */
 void motor_zero(motor_t *m);
 
+/* Declare the current position to be pos counts (homing: the slack end found
+ * some counts back). Uses p's encoder sign. */
+void motor_set_position(motor_t *m, const motor_params_t *p, int32_t pos);
+
 /* Drive to target counts (position mode). */
 void motor_goto(motor_t *m, int32_t target, uint32_t now_ms);
+
+/* Drive at a constant duty (per mille, + winds), slew-limited, no position
+ * target: homing. Stall and runaway checks stay on. */
+void motor_drive(motor_t *m, int16_t duty, uint32_t now_ms);
+
+/* The zero is known (true after homing) or not (after a reset): whether the
+ * position window [-margin, travel + margin] is checked. */
+void motor_window(motor_t *m, bool known);
 
 /* Stop driving: brake (coast = false) or let the motor turn freely. Takes effect at once. */
 void motor_off(motor_t *m, bool coast);
 
-/* Every tick: read the encoder, compute and apply the duty, detect a stall. */
+/* Every tick: read the encoder, compute and apply the duty, detect a stall or a runaway. */
 void motor_step(motor_t *m, const motor_params_t *p, uint32_t now_ms);
 
 /* Position within tolerance of target. */
