@@ -39,10 +39,12 @@ INJ_MOTOR_STALL = 6
 INJ_BROWNOUT = 7
 INJ_CLEAR = 8
 INJ_I2C_STUCK = 9
+INJ_ENCODER_REVERSED = 10
+INJ_MOTOR_REVERSED = 11
 
 # SIM_FAULT_* bits: per mechanism m, bit (i + 8 m); I2C bus stuck bit 30, brownout bit 31.
 MECH_FAULT_NAMES = ("accel_nack", "accel_stuck", "accel_bias", "accel_noise",
-                    "encoder_loss", "motor_stall")
+                    "encoder_loss", "motor_stall", "encoder_reversed", "motor_reversed")
 FAULT_I2C_STUCK = 1 << 30
 FAULT_BROWNOUT = 1 << 31
 

@@ -28,6 +28,8 @@ _MECH_FAULTS: dict[str, tuple[int, str | None]] = {
     "accel_noise": (capi.INJ_ACCEL_NOISE, "g"),
     "encoder_loss": (capi.INJ_ENCODER_LOSS, "fraction"),
     "motor_stall": (capi.INJ_MOTOR_STALL, None),
+    "encoder_reversed": (capi.INJ_ENCODER_REVERSED, None),
+    "motor_reversed": (capi.INJ_MOTOR_REVERSED, None),
 }
 _LINK_FAULTS = {"link_drop": "p", "link_corrupt": "p", "link_delay": "ms"}
 INJECT_KINDS = (*_LINK_FAULTS, "disconnect", *_MECH_FAULTS, "i2c_stuck", "surface", "supply",

@@ -25,9 +25,10 @@
  * Not homed since the reset and a mechanism without an encoder: cannot_home
  * (the slack end cannot be found, app.c "Homing").
  *
- * JOG: mech over M -> out_of_range field 0; delta 0, or an end outside
- * [0, tendon travel] -> out_of_range field 1; then busy / fault_active /
- * not_calibrated like SET_STATE.
+ * JOG: mech over M -> out_of_range field 0; delta 0 -> out_of_range field 1;
+ * busy / fault_active like SET_STATE; once homed, an end outside [0, tendon
+ * travel] -> out_of_range field 1. Not calibrated is allowed (bring-up: the
+ * selftest diagnoses a miswired robot before it can home).
  */
 #include <string.h>
 
@@ -354,13 +355,19 @@ static void on_jog(const req_t *r, const frame_t *f)
         nack(r, ERR_OUT_OF_RANGE, field, 0);
         return;
     }
-    if (motion_refused(r)) {
+    if (app_moving()) {
+        nack(r, ERR_BUSY, MSG_FIELD_NONE, app_mode());
+        return;
+    }
+    if (g_app.faults & APP_BLOCKING_FAULTS) {
+        nack(r, ERR_FAULT_ACTIVE, MSG_FIELD_NONE, (uint16_t)(g_app.faults & APP_BLOCKING_FAULTS));
         return;
     }
     uint8_t m = (uint8_t)(in.mech - 1u);
     int32_t delta = (int32_t)in.delta_um * MOTOR_COUNTS_PER_MM / 1000;
     int32_t end = g_app.motor[m].pos + delta;
-    if (delta == 0 || end < 0 || end > g_app.par.mech[m].motor.travel) {
+    bool outside = g_app.homed && (end < 0 || end > g_app.par.mech[m].motor.travel);
+    if (delta == 0 || outside) {
         nack(r, ERR_OUT_OF_RANGE, 1, 0);
         return;
     }

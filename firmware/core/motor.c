@@ -154,7 +154,10 @@ static void check_runaway(motor_t *m, const motor_params_t *p)
     if (!p->has_encoder) {
         return;
     }
-    if (m->window && (m->pos < -MOTOR_RUNAWAY_MARGIN || m->pos > p->travel + MOTOR_RUNAWAY_MARGIN)) {
+    /* outside the window and driven further out (a shorter travel set mid-hold
+     * drives back in: that is not a runaway) */
+    if (m->window && ((m->pos < -MOTOR_RUNAWAY_MARGIN && m->duty < 0) ||
+                      (m->pos > p->travel + MOTOR_RUNAWAY_MARGIN && m->duty > 0))) {
         m->runaway = true;
         return;
     }

@@ -35,8 +35,9 @@
  *    MOTOR_RUNAWAY_COUNTS against the duty's sign (from the furthest point it
  *    reached the right way): a reversed encoder or swapped motor leads. At full
  *    duty that is ~40-60 ms after the start, well inside 100 ms;
- *  - window: once the zero is known (motor_window), a driven motor whose
- *    position leaves [-MOTOR_RUNAWAY_MARGIN, travel + MOTOR_RUNAWAY_MARGIN].
+ *  - window: once the zero is known (motor_window), a motor outside
+ *    [-MOTOR_RUNAWAY_MARGIN, travel + MOTOR_RUNAWAY_MARGIN] driven further out
+ *    (one driven back in, after a shorter tendon_travel, is not).
  * Direction: enc_sign multiplies the raw count (position = enc_sign x (raw -
  * offset)), polarity the duty written to the bridge; both +-1 (config
  * encoder_sign, motor_polarity), so duty and position keep "+ winds".

@@ -39,6 +39,8 @@ typedef struct {
     int32_t count_read;        /* what the encoder interface counted (with losses) */
     double loss_fraction;
     bool stalled;              /* injected: gearhead jammed */
+    bool leads_swapped;        /* injected: motor leads swapped (the bridge drives it backwards) */
+    bool encoder_reversed;     /* injected: encoder A/B swapped (it counts backwards) */
 } plant_motor_t;
 
 typedef struct {

@@ -15,7 +15,8 @@ static double bridge_voltage(const plant_t *pl, const plant_drive_t *d, int m, b
     *conducting = d->stby && (a || b);
     if (!*conducting) return 0.0;
     if (a && b) return 0.0;                      /* short brake */
-    return (a ? 1.0 : -1.0) * duty * pl->p.supply_v; /* off-phase: short brake */
+    double sign = pl->motor[m].leads_swapped ? -1.0 : 1.0;
+    return sign * (a ? 1.0 : -1.0) * duty * pl->p.supply_v; /* off-phase: short brake */
 }
 
 void plant_motor_step(plant_t *pl, const plant_drive_t *d, int m)
@@ -65,6 +66,7 @@ void plant_encoder_step(plant_t *pl, int m)
         for (int64_t i = 0; i < n; i++)
             if (prng_uniform(&pl->rng) >= mo->loss_fraction) kept++;
     }
+    if (mo->encoder_reversed) kept = -kept;
     mo->count_read += (int32_t)(delta < 0 ? -kept : kept);
 }
 

@@ -283,13 +283,16 @@ static void clear_mech_faults(int m)
     a->bias_g = a->extra_noise_g = 0.0;
     g.plant.motor[m].loss_fraction = 0.0;
     g.plant.motor[m].stalled = false;
+    g.plant.motor[m].leads_swapped = false;
+    g.plant.motor[m].encoder_reversed = false;
     g.faults &= ~(0xFFu << (8 * m));
 }
 
 int sim_inject(int kind, int mech, double value)
 {
     if (!g.ready) return SIM_E_STATE;
-    bool needs_mech = kind >= SIM_INJ_ACCEL_NACK && kind <= SIM_INJ_MOTOR_STALL;
+    bool needs_mech = (kind >= SIM_INJ_ACCEL_NACK && kind <= SIM_INJ_MOTOR_STALL) ||
+                      kind == SIM_INJ_ENCODER_REVERSED || kind == SIM_INJ_MOTOR_REVERSED;
     if (needs_mech && (mech < 0 || mech >= SIM_MECHS)) return SIM_E_ARG;
     if (!isfinite(value)) return SIM_E_ARG;
     switch (kind) {
@@ -311,6 +314,14 @@ int sim_inject(int kind, int mech, double value)
         g.faults |= SIM_FAULT_ENCODER_LOSS(mech);
         break;
     case SIM_INJ_MOTOR_STALL: g.plant.motor[mech].stalled = true; g.faults |= SIM_FAULT_MOTOR_STALL(mech); break;
+    case SIM_INJ_ENCODER_REVERSED:
+        g.plant.motor[mech].encoder_reversed = true;
+        g.faults |= SIM_FAULT_ENCODER_REVERSED(mech);
+        break;
+    case SIM_INJ_MOTOR_REVERSED:
+        g.plant.motor[mech].leads_swapped = true;
+        g.faults |= SIM_FAULT_MOTOR_REVERSED(mech);
+        break;
     case SIM_INJ_BROWNOUT:
         g.brownout_left_ms = (uint32_t)g.p.brownout_ms;
         g.faults |= SIM_FAULT_BROWNOUT;

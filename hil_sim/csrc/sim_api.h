@@ -166,6 +166,8 @@ enum sim_inject_kind {
     SIM_INJ_CLEAR = 8,         /* mech < 0: clear every fault; else that mechanism's faults */
     SIM_INJ_I2C_STUCK = 9,     /* the accelerometers' bus is stuck (SDA held low): every
                                   transfer times out in the port; survives MCU resets */
+    SIM_INJ_ENCODER_REVERSED = 10, /* mech: encoder A/B swapped, it counts backwards (value ignored) */
+    SIM_INJ_MOTOR_REVERSED = 11,   /* mech: motor leads swapped, + duty unwinds (value ignored) */
 };
 
 #define SIM_FAULT_ACCEL_NACK(m)   (1u << (0 + 8 * (m)))
@@ -174,6 +176,8 @@ enum sim_inject_kind {
 #define SIM_FAULT_ACCEL_NOISE(m)  (1u << (3 + 8 * (m)))
 #define SIM_FAULT_ENCODER_LOSS(m) (1u << (4 + 8 * (m)))
 #define SIM_FAULT_MOTOR_STALL(m)  (1u << (5 + 8 * (m)))
+#define SIM_FAULT_ENCODER_REVERSED(m) (1u << (6 + 8 * (m)))
+#define SIM_FAULT_MOTOR_REVERSED(m)   (1u << (7 + 8 * (m)))
 #define SIM_FAULT_I2C_STUCK       (1u << 30)   /* the I2C bus is stuck */
 #define SIM_FAULT_BROWNOUT        (1u << 31)   /* the MCU is being held in reset */
 

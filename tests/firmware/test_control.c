@@ -267,7 +267,7 @@ void test_stall(void)
     msg_fault_t f = th_fault(flt);
     CHECK(f.raised & (1u << FAULT_BIT_STALL));
     CHECK_EQ(f.mech, 2);
-    CHECK(dt >= 250u && dt <= 320u); /* stall_ms 250 after the duty passed 20 % */
+    CHECK(dt >= 250u && dt <= 320u); /* stall_ms 250 after the duty passed the 10 % dead band */
     CHECK_EQ(fake_duty(1), 0);
     CHECK_EQ(fake_duty(0), 0);
     const cap_frame_t *td = fake_last(MSG_TRANSITION_DONE);

@@ -128,7 +128,8 @@ void test_config_ranges(void)
         uint8_t id = cfg_params[s].id;
         bool whole = id == CFG_MECH_TYPE || id == CFG_PREFERRED_DIR || id == CFG_SENSOR_AXES ||
                      id == CFG_HAS_ENCODER || id == CFG_TRANSITION_TIMEOUT || id == CFG_OPEN_LOOP_MS ||
-                     id == CFG_TELEMETRY_RATE || id == CFG_WATCHDOG_MS || id == CFG_STALL_MS;
+                     id == CFG_TELEMETRY_RATE || id == CFG_WATCHDOG_MS || id == CFG_STALL_MS ||
+                     id == CFG_ENCODER_SIGN || id == CFG_MOTOR_POLARITY;
         CHECK_EQ(cfg_params[s].integer, whole);
     }
     /* mechanism field: a mech param needs 1..M, a global one 0 */
@@ -156,7 +157,7 @@ void test_nack_unknown_param(void)
     const cap_frame_t *f = th_set_config(77, 1, 1.0f);
     CHECK(th_is_nack(f, ERR_UNKNOWN_PARAM, 0));
     CHECK_EQ(th_nack_of(f).detail, 77);
-    CHECK(th_get_config(11, 1) == -12345.0f);
+    CHECK(th_get_config(20, 1) == -12345.0f);
     CHECK(th_is_nack(fake_last(MSG_NACK), ERR_UNKNOWN_PARAM, 0));
     CHECK(!app_set_param(77, 1, 1.0f));
 }
@@ -591,7 +592,8 @@ static bool cache_matches_config(void)
              c->beh.timeout_ms == b.timeout_ms;
         ok = ok && c->motor.duty_limit == mo.duty_limit && c->motor.has_encoder == mo.has_encoder &&
              c->motor.open_loop_ms == mo.open_loop_ms && c->motor.travel == mo.travel &&
-             c->motor.stall_ms == mo.stall_ms;
+             c->motor.stall_ms == mo.stall_ms && c->motor.enc_sign == mo.enc_sign &&
+             c->motor.polarity == mo.polarity;
         ok = ok && c->sensor_axes == (uint8_t)config_get(&g_app.cfg, CFG_SENSOR_AXES, m);
     }
     return ok && g_app.par.watchdog_ms == (uint32_t)config_get(&g_app.cfg, CFG_WATCHDOG_MS, 0) &&
@@ -609,6 +611,8 @@ void test_cached_params_follow_the_config(void)
         if (d->id == CFG_MECH_TYPE || d->id == CFG_PREFERRED_DIR || d->id == CFG_SENSOR_AXES ||
             d->id == CFG_HAS_ENCODER) {
             v = (float)(int)(d->max);
+        } else if (d->id == CFG_ENCODER_SIGN || d->id == CFG_MOTOR_POLARITY) {
+            v = d->min; /* -1: a sign, 0 is refused */
         } else if (d->integer) {
             v = (float)(int32_t)v; /* ms, Hz */
         }

@@ -99,7 +99,7 @@ extern "C" {
 #define MSG_STOP 0x0B  /* h2d -> ACK: End a gait at the next state, or a transition at once, and hold. */
 #define MSG_ESTOP 0x0C  /* h2d -> ACK: Stop the motors at once and latch the estop fault until CLEAR_FAULT. */
 #define MSG_CLEAR_FAULT 0x0D  /* h2d -> ACK: Clear latched faults; a fault whose cause persists is raised again. */
-#define MSG_JOG 0x0E  /* h2d -> ACK: Bring-up: drive one motor by a distance of tendon from where it is (position control, runaway and stall checks on), then brake; ends with JOG_DONE. Needs CALIBRATE first. */
+#define MSG_JOG 0x0E  /* h2d -> ACK: Bring-up (`manduca selftest`): drive one motor by a distance of tendon from where it is (position control, runaway and stall checks on), brake, and end with JOG_DONE. Allowed before CALIBRATE, so a miswired robot can be diagnosed; once homed the end must lie within the stroke. */
 #define MSG_INFO 0x41  /* d2h: Answer to HELLO. */
 #define MSG_PONG 0x42  /* d2h: Answer to PING. */
 #define MSG_ACK 0x43  /* d2h: The request was accepted. */
@@ -212,10 +212,10 @@ int msg_run_gait_encode(const msg_run_gait_t *m, uint8_t *payload, size_t cap);
 int msg_run_gait_decode(msg_run_gait_t *m, const uint8_t *payload, size_t len);
 uint8_t msg_run_gait_check(const msg_run_gait_t *m);
 
-/* JOG (0x0E, h2d): Bring-up: drive one motor by a distance of tendon from where it is (position control, runaway and stall checks on), then brake; ends with JOG_DONE. Needs CALIBRATE first. */
+/* JOG (0x0E, h2d): Bring-up (`manduca selftest`): drive one motor by a distance of tendon from where it is (position control, runaway and stall checks on), brake, and end with JOG_DONE. Allowed before CALIBRATE, so a miswired robot can be diagnosed; once homed the end must lie within the stroke. */
 typedef struct {
     uint8_t mech;  /* mechanism 1..M (a larger one: out_of_range, field 0) */
-    int16_t delta_um;  /* tendon to wind (+) or unwind (-); 0 is refused (out_of_range, field 1); the end must stay within [0, tendon_travel] (out_of_range, field 1) [um] */
+    int16_t delta_um;  /* tendon to wind (+) or unwind (-); 0 is refused (out_of_range, field 1); once homed the end must stay within [0, tendon_travel] (out_of_range, field 1) [um] */
 } msg_jog_t;
 int msg_jog_encode(const msg_jog_t *m, uint8_t *payload, size_t cap);
 int msg_jog_decode(msg_jog_t *m, const uint8_t *payload, size_t len);
