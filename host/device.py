@@ -169,7 +169,26 @@ class TelemetrySample:
 
 
 _FAULT_RESULT = {"transition_timeout": "timeout", "stall": "stall", "sensor": "sensor_fault",
-                 "link_watchdog": "watchdog", "estop": "stopped"}
+                 "link_watchdog": "watchdog", "estop": "stopped", "runaway": "runaway"}
+
+# what a fault means and what to do, for the faults whose cause is the wiring
+FAULT_HINTS: dict[str, str] = {
+    "runaway": "a motor drove its tendon the wrong way or out of its stroke: the encoder or the "
+               "motor leads are reversed; `manduca selftest` says which and prints the "
+               "`manduca config set mechN.encoder_sign=-1` or `mechN.motor_polarity=-1` fix",
+    "stall": "a motor was driven without encoder progress for stall_ms: check the gearhead, the "
+             "tendon and the encoder wiring, then `manduca clear`",
+}
+
+
+@dataclass
+class JogResult:
+    mech: int
+    result: str          # result enum name: ok, runaway, stall, watchdog, timeout, ...
+    moved_mm: float      # encoder travel, + = wound
+    psi_start_deg: float
+    psi_end_deg: float
+    device_time_s: float | None
 
 
 # ---------------------------------------------------------------------- config
@@ -343,6 +362,7 @@ def _opt(v: int | None) -> Any:
 
 # ---------------------------------------------------------------------- device
 
+_COUNTS_PER_MM = 200  # the firmware's MOTOR_COUNTS_PER_MM (firmware/core/motor.h; a build constant)
 _WAIT_CHECKS = 50  # PINGs wait_device spends before it says the device clock is stuck
 
 
@@ -584,6 +604,12 @@ class Device:
             raise DeviceError("calibration did not complete (CALIBRATION_DONE lost or late)",
                               protocol.error_info(_err_code("calibration_failed"))[2])
         result = enum_name("result", ev.fields["result"])
+        if result == "travel_limit":
+            raise DeviceError("calibration failed: homing did not find a tendon's slack end "
+                              "(the contact angle did not settle or did not respond)",
+                              "see the LOG line; `manduca selftest` checks the wiring")
+        if result in FAULT_HINTS:
+            raise DeviceError(f"calibration stopped by the {result} fault", FAULT_HINTS[result])
         if result != "ok":
             _, text, hint = protocol.error_info(_err_code("calibration_failed"))
             raise DeviceError(f"calibration failed: {result}", hint)
@@ -618,6 +644,28 @@ class Device:
             if st.device_time_s > deadline:
                 raise DeviceError(f"the device is still {busy_mode} after {timeout_s:.1f} s "
                                   "(device time)", "send `manduca stop` and check `manduca status`")
+
+    # ------------------------------------------------------------ jog (bring-up)
+
+    def jog(self, mech: int, mm: float, timeout_s: float = 5.0) -> JogResult:
+        """Drive mechanism ``mech``'s tendon by ``mm`` (+ winds) and wait for JOG_DONE."""
+        p = protocol.SCHEMA.messages["JOG"].fields[1]
+        um = round(mm * 1000)
+        if not 1 <= mech <= self.info.mechanisms:
+            raise UsageError(f"mech {mech}: this robot has mechanisms 1..{self.info.mechanisms}",
+                             "e.g. mech 1 (rear)")
+        if um == 0 or not p.lo <= um <= p.hi:
+            raise UsageError(f"jog of {mm} mm: give a non-zero distance within "
+                             f"{p.lo / 1000:g}..{p.hi / 1000:g} mm", "e.g. 3 or -3")
+        with self.link.subscribe(["JOG_DONE"]) as sub:
+            self._call("JOG", {"mech": mech, "delta_um": um})
+            ev = self._await(sub, lambda e: e.fields["mech"] == mech, timeout_s, "jog")
+        if ev is None:
+            raise DeviceError(f"the jog of mechanism {mech} ended but its JOG_DONE was lost",
+                              "retry; check the link with `manduca ping`")
+        f = ev.fields
+        return JogResult(mech, enum_name("result", f["result"]), f["moved"] / _COUNTS_PER_MM,
+                         f["psi_start_cdeg"] / 100.0, f["psi_end_cdeg"] / 100.0, ev.device_s)
 
     # ------------------------------------------------------------ motion
 

@@ -49,7 +49,8 @@ log.addHandler(logging.NullHandler())  # quiet as a library; the CLI adds a `not
 DEFAULT_BAUD = 921600
 DEFAULT_RETRIES = 5
 DEFAULT_BUDGET_S = 3.0  # host seconds a request keeps retrying (a lossy link needs many tries)
-EVENT_NAMES = ("TRANSITION_DONE", "GAIT_DONE", "FAULT", "LOG", "CALIBRATION_DONE", "TELEMETRY")
+EVENT_NAMES = ("TRANSITION_DONE", "GAIT_DONE", "FAULT", "LOG", "CALIBRATION_DONE", "TELEMETRY",
+               "JOG_DONE")
 _FIRST_RTO_S = 0.2  # per-try timeout before any round trip was measured
 _MIN_RTO_S = 0.002
 _MAX_RTO_S = 1.0
@@ -248,6 +249,7 @@ class Link:
         self._ready = threading.Event()  # open and (after a reconnect) handshaken
         self._lost_at: tuple[float, float | None] | None = None
         self._watchdog_s: float | None = None
+        self._hb_paused = False  # selftest: let the firmware's link watchdog expire
         self._hb_thread: threading.Thread | None = None
         self._reader: threading.Thread | None = None
         self._last_tlm_seq: int | None = None
@@ -671,6 +673,12 @@ class Link:
     def set_watchdog(self, watchdog_s: float) -> None:
         self._watchdog_s = watchdog_s
 
+    def pause_heartbeat(self, paused: bool) -> None:
+        """Stop (or resume) the heartbeat and the clock PINGs of the background thread,
+        so that only requests reach the device: ``manduca selftest`` lets the firmware's
+        link watchdog expire with it."""
+        self._hb_paused = paused
+
     def heartbeat_period(self) -> float:
         """Host seconds between heartbeats: a fifth of the watchdog in device time."""
         wd = self._watchdog_s or 0.5
@@ -684,10 +692,11 @@ class Link:
         while not self._closing.is_set():
             period = self.heartbeat_period()
             now = time.monotonic()
-            if self._ready.is_set() and now - self._last_tx >= period:
+            live = self._ready.is_set() and not self._hb_paused
+            if live and now - self._last_tx >= period:
                 self._count("heartbeats")
                 self.send("HEARTBEAT")
-            if self._ready.is_set() and now - last_sync >= _SYNC_EVERY_S:
+            if live and now - last_sync >= _SYNC_EVERY_S:
                 last_sync = now
                 self._clock_ping()
             self._closing.wait(max(period / 2, 0.0005))
