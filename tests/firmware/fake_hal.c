@@ -57,7 +57,7 @@ static void plant_step(void)
     for (int ch = 0; ch < 2; ch++) {
         fake_motor_t *mo = &fake.motor[ch];
         if (!mo->stalled) {
-            mo->enc += mo->counts_per_ms * fake_duty(ch) / 1000.0;
+            mo->enc += (mo->leads_swapped ? -1.0 : 1.0) * mo->counts_per_ms * fake_duty(ch) / 1000.0;
         }
     }
 }
@@ -195,7 +195,11 @@ void hal_pwm_set(uint8_t ch, uint16_t duty_permille)
 
 int32_t hal_encoder_read(uint8_t ch)
 {
-    return ch < 2 ? (int32_t)lround(fake.motor[ch].enc) : 0;
+    if (ch >= 2) {
+        return 0;
+    }
+    long c = lround(fake.motor[ch].enc);
+    return (int32_t)(fake.motor[ch].enc_reversed ? -c : c);
 }
 
 int16_t hal_motor_current_ma(uint8_t ch)

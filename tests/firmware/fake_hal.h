@@ -36,6 +36,8 @@ typedef struct {
     double counts_per_ms;  /* at full duty */
     double rest_deg;       /* absolute angle at rest */
     double deg_per_mm;     /* contact angle per mm of tendon wound */
+    bool enc_reversed;     /* the encoder counts backwards (A/B swapped) */
+    bool leads_swapped;    /* the motor turns backwards (leads swapped) */
 } fake_motor_t;
 
 typedef struct {

@@ -72,7 +72,16 @@
     X(test_open_loop_fallback)                            \
     X(test_motor_duty_limit_and_slew)                     \
     X(test_telemetry_rate_and_skip)                       \
-    X(test_fuzz_dispatch_invariants)
+    X(test_fuzz_dispatch_invariants)                      \
+    X(test_runaway_encoder_reversed)                      \
+    X(test_runaway_motor_reversed)                        \
+    X(test_runaway_position_window)                       \
+    X(test_stall_at_low_duty)                             \
+    X(test_homing_after_reset_mid_stroke)                 \
+    X(test_homing_fails_when_the_angle_never_rises)       \
+    X(test_nack_cannot_home)                              \
+    X(test_jog)                                           \
+    X(test_wiring_config_params)
 
 #define DECLARE(name) void name(void);
 TESTS(DECLARE)
