@@ -59,6 +59,9 @@ TYPICAL: dict[str, dict[str, Any]] = {
          "encoder": -42, "current_ma": 0}]},
     "LOG": {"level": 1, "t_ms": 1234, "text": "calibrated: rest 1.25 deg, -0.50 deg"},
     "CALIBRATION_DONE": {"result": 0, "t_ms": 2100, "rest_cdeg": [125, -50]},
+    "JOG": {"mech": 1, "delta_um": -3000},
+    "JOG_DONE": {"mech": 2, "result": 7, "moved": -100, "psi_start_cdeg": 12, "psi_end_cdeg": 215,
+                 "t_ms": 2150},
 }
 
 

@@ -62,7 +62,7 @@ def test_contract_names_are_present() -> None:
                  "MECH_TYPE_VIRTUAL_GRIP 0", "MODE_IDLE 0", "RESULT_OK 0", "FAULT_BIT_ESTOP 0",
                  "LOG_LEVEL_INFO 1", "CAPABILITY_ENCODERS 0", "ERR_UNKNOWN_MESSAGE 1",
                  "ERR_CALIBRATION_FAILED 12", "MSG_HELLO 0x01", "MSG_CALIBRATION_DONE 0x65",
-                 "CFG_MECH_TYPE 1", "CFG_STALL_MS 34", "CFG_PARAM_COUNT 13",
+                 "CFG_MECH_TYPE 1", "CFG_STALL_MS 34", "CFG_PARAM_COUNT 15",
                  "const cfg_param_desc_t *cfg_param_find(uint8_t id);",
                  "} telemetry_mech_t;", "} msg_hello_t;", "char git_sha[13];", "char board[25];",
                  "uint8_t mech_type_count;", "uint8_t mech_type[4];",
