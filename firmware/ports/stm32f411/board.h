@@ -16,8 +16,10 @@
  *   encoder 1     TIM3 CH1 PA6 [D12], CH2 PA7 [D11] (AF2), motor 1
  *   encoder 2     TIM5 CH1 PA0 [A0],  CH2 PA1 [A1]  (AF2), motor 2
  *
- * Positive duty (IN1 high, IN2 low) winds the tendon; ENCn_SIGN flips an
- * encoder whose A/B are wired the other way so that + is winding (hal.h).
+ * Positive duty (IN1 high, IN2 low) winds the tendon and the encoders count
+ * as wired. Motor leads or encoder A/B wired the other way are fixed in the
+ * configuration, not here: mechN.motor_polarity / mechN.encoder_sign = -1
+ * (`manduca selftest` says which; the core applies them, motor.h).
  *
  * Clocks: HSE bypass 8 MHz from the ST-Link MCO -> PLL (M=4, N=100, P=2) ->
  * SYSCLK 100 MHz, AHB 100, APB1 50 (timers 100), APB2 100. If HSE does not
@@ -95,8 +97,6 @@ typedef struct {
 #define BOARD_ENC_PINS      { { GPIOA, 6 }, { GPIOA, 7 }, { GPIOA, 0 }, { GPIOA, 1 } }
 #define BOARD_ENC_AF        2u
 #define BOARD_ENC_FILTER    3u            /* IC filter: fCK_INT, N=8 */
-#define BOARD_ENC1_SIGN     (+1)
-#define BOARD_ENC2_SIGN     (+1)
 
 /* ------------------------------------------------------------------ watchdog, config */
 #define BOARD_IWDG_PRESCALER 3u           /* LSI / 32 = 1 kHz nominal (LSI 17..47 kHz) */

@@ -19,7 +19,6 @@ static const board_pin_t g_out_pins[HAL_PIN_COUNT] = BOARD_OUTPUT_PINS;
 static uint32_t g_pwm_period;                  /* TIM1 ARR + 1 */
 static uint16_t g_enc_last[ENC_CHANNELS];
 static int32_t g_enc_count[ENC_CHANNELS];
-static const int8_t g_enc_sign[ENC_CHANNELS] = { BOARD_ENC1_SIGN, BOARD_ENC2_SIGN };
 #ifdef MANDUCA_QEMU
 static const bool g_enc_present = false;
 #else
@@ -125,7 +124,7 @@ void port_encoder_update(void)
         uint16_t now = (uint16_t)tims[ch]->CNT;
         int16_t delta = (int16_t)(uint16_t)(now - g_enc_last[ch]);
         g_enc_last[ch] = now;
-        g_enc_count[ch] += g_enc_sign[ch] * (int32_t)delta;
+        g_enc_count[ch] += (int32_t)delta; /* the direction is the config's encoder_sign */
     }
 }
 
