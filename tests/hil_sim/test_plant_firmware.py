@@ -37,7 +37,10 @@ def test_calibration_finds_the_flat_rest_angle() -> None:
     # the robot lies flat: the rest angle is the sensors' mounting error (~1 deg, seeded)
     assert all(abs(c) < 400 for c in done.fields["rest_cdeg"])
     t = sim.truth()
-    assert list(t.encoder) == [0, 0] and all(abs(p) < 1e-6 for p in t.psi_deg)
+    # CALIBRATE homed first (firmware/core/README.md "Calibration"): the motors unwound and
+    # took the slack up again, and stopped within 0.2 mm (40 counts) of where the slack
+    # tendons started; a tendon left just taut tilts its capsule by under 1 deg
+    assert all(abs(c) <= 40 for c in t.encoder) and all(abs(p) < 1.0 for p in t.psi_deg)
 
 
 @pytest.mark.parametrize("state", ["10", "01", "11"])
@@ -99,11 +102,12 @@ def test_motor_stall_is_detected_from_the_encoder() -> None:
     sim = Sim(seed=8)
     sim.boot()
     assert sim.lib.sim_inject(CONSTS["SIM_INJ_MOTOR_STALL"], 1, 0.0) == 0
+    before = sim.truth().encoder[1]  # where homing left it
     sim.send("SET_STATE", {"behaviour": [0, 1]})
     fault = sim.wait_event("FAULT", 2000)
     assert fault is not None and fault.fields["faults"] & (1 << FAULT_STALL), fault
     t = sim.truth()
-    assert t.encoder[1] == 0 and t.duty[1] == 0.0
+    assert t.encoder[1] == before and t.duty[1] == 0.0
 
 
 def test_brownout_resets_the_mcu_and_is_reported() -> None:
