@@ -238,6 +238,9 @@ class Config:
         if p.integer and v != int(v):
             raise UsageError(f"{p.name} must be a whole number ({p.unit}), not {value}",
                              f"{p.doc}")
+        if p.unit == "sign" and v == 0:
+            raise UsageError(f"{p.name} is a sign: -1 or +1, not 0",
+                             f"e.g. {p.name}=-1 when the wiring is reversed ({p.doc})")
         return v
 
     def get(self, name: str, mech: int | None = None) -> float | dict[int, float]:

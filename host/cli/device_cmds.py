@@ -139,6 +139,10 @@ def cmd_status(args: argparse.Namespace) -> int:
                            ("faults", st.faults), ("calibrated", st.calibrated),
                            ("device time", f"{st.device_time_s:.3f} s")]
                     + [(k, v) for k, v in st.counters.items()])
+    from host.device import FAULT_HINTS
+
+    for name in sorted(st.faults & FAULT_HINTS.keys()):
+        print(f"{name}: {FAULT_HINTS[name]}")
     return 0
 
 

@@ -115,6 +115,29 @@ def test_selftest_bad_options(capsys, args: list[str], words: list[str]) -> None
     assert_one_error(err, *words)
 
 
+@pytest.mark.parametrize(("setting", "words"), [
+    ("mech1.encoder_sign=0", ["encoder_sign", "-1 or +1"]),
+    ("mech2.motor_polarity=0", ["motor_polarity", "-1 or +1"]),
+    ("mech1.encoder_sign=-2", ["encoder_sign", "out of range"]),
+    ("mech1.motor_polarity=0.5", ["motor_polarity", "whole number"]),
+])
+def test_wiring_signs_refuse_bad_values(capsys, setting: str, words: list[str]) -> None:
+    code, _, err = run(capsys, "config", "set", setting, "--port", "loop://")
+    assert code == 2
+    assert_one_error(err, *words)
+
+
+def test_status_explains_a_runaway(emu: Emulator, capsys) -> None:
+    from host.device import Device
+
+    emu.inject("motor_reversed", mech=1)
+    with Device.open(emu.serial_url) as dev:
+        assert dev.jog(1, 2.0).result == "runaway"
+    code, out, _ = run(capsys, "status", "--port", emu.serial_url)
+    assert code == 0
+    assert "runaway" in out and "mechN.motor_polarity=-1" in out
+
+
 def test_selftest_help_has_an_example(capsys) -> None:
     with pytest.raises(SystemExit) as e:
         run(capsys, "selftest", "--help")
