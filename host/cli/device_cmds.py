@@ -38,7 +38,8 @@ def register(sub: Any) -> None:
                 "manduca status", cmd_status)
     _register_config(sub)
     add_command(sub, "calibrate", "relax the tendons and record each rest contact angle "
-                "(lay the robot flat first)", "manduca calibrate", cmd_calibrate)
+                "(lay the robot flat first; after a reset it first homes: finds each "
+                "tendon's slack end by the contact angle)", "manduca calibrate", cmd_calibrate)
     p = add_command(sub, "state", "drive the robot to a state and wait for the transition",
                     "manduca state 10     (rear mechanism behaviour 1, front 0)", cmd_state)
     p.add_argument("target", metavar="STATE", help="one behaviour digit per mechanism, e.g. 10")
