@@ -442,7 +442,8 @@ static void cal_end(uint8_t result)
  *      (on the emulator 4.5 deg/mm at its own end, 2.5 at the other): psi flat at
  *      both ends while both motors unwind means both tendons are slack. Any
  *      psi is only compared with itself, so no stored rest angle is needed;
- *   3. per mechanism, HOME_FLOOR: braked APP_HOME_SETTLE_MS, psi averaged
+ *   3. per mechanism, HOME_FLOOR: the one taken up before back at its new 0,
+ *      braked APP_HOME_SETTLE_MS, psi averaged
  *      APP_HOME_FLOOR_MS (the floor); HOME_TAKEUP: wind at APP_HOME_TAKEUP_DUTY
  *      until psi is APP_HOME_RISE1_DEG and then APP_HOME_RISE2_DEG above the
  *      floor; the line through the two points meets the floor at the slack end,
@@ -544,6 +545,10 @@ static void home_unwind_tick(void)
 static void home_floor_tick(uint32_t in_phase)
 {
     home_t *h = &g_app.cal.home;
+    if (h->mech > 0u && !motor_at(&g_app.motor[h->mech - 1u], 0)) {
+        g_app.cal.phase_ms = g_app.now_ms; /* the one taken up before goes back to its slack end first */
+        return;
+    }
     if (in_phase < APP_HOME_SETTLE_MS) {
         return;
     }
@@ -596,6 +601,9 @@ static void home_takeup_tick(void)
         int32_t p2 = mo->pos;
         motor_off(mo, false);
         motor_set_position(mo, &g_app.par.mech[m].motor, p2 - home_slack_end(h, p2));
+        /* back to the slack end: a taut tendon would move the other's slack end too
+         * (the body couples them) */
+        motor_goto(mo, 0, g_app.now_ms);
         if (m + 1u < APP_MECHANISMS) {
             home_floor_start((uint8_t)(m + 1u));
         } else {
