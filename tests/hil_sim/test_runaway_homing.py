@@ -97,10 +97,14 @@ def test_the_config_fixes_the_reversed_encoder(real_lib: str) -> None:
                     & (1 << FAULT_BITS["runaway"])]
 
 
-@pytest.mark.parametrize("behaviour", [[1, 0], [1, 1], [0, 1]])
-def test_brownout_mid_stroke_then_calibrate_homes_to_slack(real_lib: str,
+@pytest.mark.parametrize(("robot", "behaviour"), [
+    ("midline-s", [1, 0]), ("midline-s", [1, 1]), ("midline-s", [0, 1]),
+    # directional friction, the front one preferring relaxation: behaviour 0 winds it
+    ("df-nonsymmetric", [1, 0]), ("df-nonsymmetric", [1, 1]), ("df-nonsymmetric", [0, 0]),
+])
+def test_brownout_mid_stroke_then_calibrate_homes_to_slack(real_lib: str, robot: str,
                                                           behaviour: list[int]) -> None:
-    with SimCore(presets.resolve("midline-s", "table"), 7, library=real_lib) as core:
+    with SimCore(presets.resolve(robot, "table"), 7, library=real_lib) as core:
         host = _calibrated(core)
         host.send("SET_STATE", {"behaviour": behaviour})
         host.run(0.15)  # mid-stroke
