@@ -365,7 +365,7 @@ def _opt(v: int | None) -> Any:
 
 # ---------------------------------------------------------------------- device
 
-_COUNTS_PER_MM = 200  # the firmware's MOTOR_COUNTS_PER_MM (firmware/core/motor.h; a build constant)
+COUNTS_PER_MM = 200  # the firmware's MOTORCOUNTS_PER_MM (firmware/core/motor.h; a build constant)
 _WAIT_CHECKS = 50  # PINGs wait_device spends before it says the device clock is stuck
 
 
@@ -667,7 +667,7 @@ class Device:
             raise DeviceError(f"the jog of mechanism {mech} ended but its JOG_DONE was lost",
                               "retry; check the link with `manduca ping`")
         f = ev.fields
-        return JogResult(mech, enum_name("result", f["result"]), f["moved"] / _COUNTS_PER_MM,
+        return JogResult(mech, enum_name("result", f["result"]), f["moved"] / COUNTS_PER_MM,
                          f["psi_start_cdeg"] / 100.0, f["psi_end_cdeg"] / 100.0, ev.device_s)
 
     # ------------------------------------------------------------ motion

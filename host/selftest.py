@@ -24,7 +24,7 @@ from __future__ import annotations
 import contextlib
 from dataclasses import dataclass
 
-from host.device import Device, JogResult, NackError
+from host.device import COUNTS_PER_MM, Device, JogResult, NackError
 from host.errors import DeviceError
 
 WATCHDOG_TEST_MS = 50  # the schema's minimum: the jog below lasts longer
@@ -181,8 +181,16 @@ def _psi_row(mech: int, wind: JogResult, unwind: JogResult, limits: Limits) -> R
 # ---------------------------------------------------------------------- watchdog
 
 
+def _encoder_mm(dev: Device, mech: int) -> float:
+    """Mechanism ``mech``'s encoder position now (one telemetry sample), mm."""
+    with dev.telemetry(100.0) as stream:
+        sample = next(stream)
+    return sample.encoder[mech - 1] / COUNTS_PER_MM
+
+
 def check_watchdog(dev: Device, limits: Limits, mech: int = 1) -> Row:
     name = "link watchdog"
+    start_mm = _encoder_mm(dev, mech)
     old = dev.config.get("watchdog_ms")
     dev.config.set("watchdog_ms", WATCHDOG_TEST_MS)
     dev.link.pause_heartbeat(True)
@@ -192,8 +200,10 @@ def check_watchdog(dev: Device, limits: Limits, mech: int = 1) -> Row:
         dev.link.pause_heartbeat(False)
         dev.config.set("watchdog_ms", old)
     with contextlib.suppress(DeviceError):
-        if abs(j.moved_mm) > 0.05:
-            dev.jog(mech, -j.moved_mm)  # back to where it started
+        dev.wait_device(0.1)  # JOG_DONE came at the fault; the braked motor has stopped now
+        back = start_mm - _encoder_mm(dev, mech)
+        if abs(back) > 0.05:
+            dev.jog(mech, back)  # to where it started
     if j.result == "watchdog" and j.moved_mm < limits.jog_mm - 0.1:
         return Row(name, True, f"stopped mech {mech} after {j.moved_mm:.2f} of "
                    f"{limits.jog_mm:g} mm with the host silent (watchdog_ms "
