@@ -199,16 +199,16 @@ def check_watchdog(dev: Device, limits: Limits, mech: int = 1) -> Row:
     finally:
         dev.link.pause_heartbeat(False)
         dev.config.set("watchdog_ms", old)
+    dev.wait_device(0.1)  # JOG_DONE came at the fault; the braked motor has stopped now
+    travelled = _encoder_mm(dev, mech) - start_mm
     with contextlib.suppress(DeviceError):
-        dev.wait_device(0.1)  # JOG_DONE came at the fault; the braked motor has stopped now
-        back = start_mm - _encoder_mm(dev, mech)
-        if abs(back) > 0.05:
-            dev.jog(mech, back)  # to where it started
-    if j.result == "watchdog" and j.moved_mm < limits.jog_mm - 0.1:
-        return Row(name, True, f"stopped mech {mech} after {j.moved_mm:.2f} of "
+        if abs(travelled) > 0.05:
+            dev.jog(mech, -travelled)  # back to where it started
+    if j.result == "watchdog" and travelled < limits.jog_mm - 0.1:
+        return Row(name, True, f"stopped mech {mech} after {travelled:.2f} of "
                    f"{limits.jog_mm:g} mm with the host silent (watchdog_ms "
                    f"{WATCHDOG_TEST_MS})")
-    return Row(name, False, f"with the host silent the jog ended {j.result} after "
-               f"{j.moved_mm:.2f} mm", "the firmware's link watchdog did not stop the motor: "
-               "flash this checkout's firmware (`make flash`) and check `manduca config get "
-               "watchdog_ms`")
+    return Row(name, False, f"with the host silent the jog ended {j.result} and the motor "
+               f"went {travelled:.2f} of {limits.jog_mm:g} mm",
+               "the firmware's link watchdog did not stop the motor: flash this checkout's "
+               "firmware (`make flash`) and check `manduca config get watchdog_ms`")
