@@ -80,7 +80,7 @@ static void boot(const sim_params_t *p, uint64_t seed)
     run(300);
     send(MSG_CLEAR_FAULT, NULL, 0);
     send(MSG_CALIBRATE, NULL, 0);
-    run(1500);
+    run(3000); /* the first CALIBRATE after a reset homes both tendons first (~1.9 s) */
     check(s_cal_ok == 1, "the firmware calibrates in the plant");
 }
 

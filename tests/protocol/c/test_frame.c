@@ -209,7 +209,7 @@ static void test_decoder_bad_input(void)
 static void test_generated_tables(void)
 {
     CHECK(MANDUCA_MAX_PAYLOAD == 240 && FRAME_MAX_DECODED == 246 && FRAME_MAX_ENCODED == 248);
-    CHECK(CFG_PARAM_COUNT == 13 && cfg_param_find(CFG_PSI_STAR) != NULL);
+    CHECK(CFG_PARAM_COUNT == 15 && cfg_param_find(CFG_PSI_STAR) != NULL);
     CHECK(cfg_param_find(CFG_PSI_STAR)->def == 10.0f && cfg_param_find(0) == NULL);
     CHECK(cfg_param_find(CFG_WATCHDOG_MS)->global == 1 && cfg_param_find(CFG_MECH_TYPE)->global == 0);
     const msg_desc_t *h = msg_desc(MSG_HELLO);
