@@ -36,8 +36,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="pause after each transition, device seconds (0)")
     p.add_argument("--settle", type=float, default=0.3,
                    help="rest before and after measuring, device seconds (0.3)")
-    p.add_argument("--pose", default=None, help="sim | csv:FILE | manual (default: sim on "
-                   "the emulator)")
+    p.add_argument("--record", default=None, metavar="DIR",
+                   help="with --pose camera: save the video and a per-frame CSV in DIR")
+    p.add_argument("--pose", default=None, help="sim | csv:FILE | camera:DEVICE[,...] | "
+                   "video:FILE[,...] | manual (default: sim on the emulator)")
     p.add_argument("--rewards", default=None, help="rewards.json to compare with")
     p.add_argument("--run", default=None, metavar="RUN_DIR",
                    help="a learning run: its rewards are compared with, and the measured gait "
@@ -81,7 +83,8 @@ def run_gait(args: argparse.Namespace) -> int:
                              "compare with a rewards file learned on this robot, or drop "
                              "--rewards")
         states = check_circuit(parse_states(args.states, m, p), args.states)
-        pose = make_pose_source(args.pose or default_pose_spec(dev), port=args.port)
+        pose = make_pose_source(args.pose or default_pose_spec(dev), port=args.port,
+                                 record=args.record)
         if pose.name == "manual":
             raise UsageError("--pose manual measures single transitions while learning, not "
                              "the cycles of a running gait", "use --pose sim or csv:FILE")

@@ -37,6 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "and meta.json. Ctrl-C stops the robot; --resume continues.",
                        epilog="Examples: manduca learn --pose sim --rounds 20 --name table\n"
                        "          manduca learn --pose csv:track.csv,offset=3.5\n"
+                       "          manduca learn --pose camera:0,calib=cam.toml --record runs/cam\n"
                        "          manduca learn --resume runs/table\n"
                        "          manduca learn --pose sim --adaptive --tasks translate+x "
                        "--epsilon 0.25\n\n"
@@ -49,11 +50,14 @@ def register(sub: argparse._SubParsersAction) -> None:
                        "that continues it.",
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     add_port_options(p)
+    p.add_argument("--record", default=None, metavar="DIR",
+                   help="with --pose camera: save the video and a per-frame CSV in DIR")
     p.add_argument("--pose", default=None,
                    help="pose source: sim (emulator truth; the default on the emulator), "
                    "csv:FILE[,offset=S][,sync=start][,units=mm|cm|m][,wait=S] (tracker export "
-                   "with a time column and x,y,theta or rear_x,rear_y,front_x,front_y), or "
-                   "manual")
+                   "with a time column and x,y,theta or rear_x,rear_y,front_x,front_y), "
+                   "camera:DEVICE[,calib=cam.toml,...] or video:FILE[,...] (ArUco markers), "
+                   "or manual")
     p.add_argument("--rounds", type=int, default=None, help="Euler rounds (default 20)")
     g = p.add_mutually_exclusive_group()
     g.add_argument("--name", help="run name: results go to runs/NAME/ (default: learn-<time>)")
@@ -154,7 +158,7 @@ def run_learn(args: argparse.Namespace) -> int:
             spec = args.pose or meta["pose"]["spec"]
         else:
             spec = args.pose or default_pose_spec(dev)
-        pose = make_pose_source(spec, port=args.port)
+        pose = make_pose_source(spec, port=args.port, record=args.record)
         with pose:
             pose.start(dev)
             if meta is None:

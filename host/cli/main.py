@@ -27,6 +27,7 @@ COMMAND_MODULES = [
     "host.cli.gait_cmds",  # gait
     "host.cli.plot_cmds",  # plot
     "host.cli.demo_cmds",  # demo
+    "host.cli.camera_cmds",  # camera calibrate, camera view, track
 ]
 
 

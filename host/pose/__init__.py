@@ -5,7 +5,7 @@
 """
 
 from host.learning.frame import Delta, Pose, robot_frame_delta
-from host.pose import csv_source, manual, sim  # noqa: F401  (register the built-in sources)
+from host.pose import camera, csv_source, manual, sim  # noqa: F401  (register the built-in sources)
 from host.pose.base import PoseSource, available, make_pose_source, register
 
 __all__ = ["Delta", "Pose", "PoseSource", "available", "make_pose_source", "register",

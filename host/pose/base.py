@@ -27,6 +27,7 @@ class PoseSource:
 
     name = "base"
     spec = ""  # what the user typed, e.g. "csv:track.csv", for meta.json
+    records = False  # takes ``record=DIR`` (--record): saves what it saw
 
     def start(self, dev: Any) -> None:
         """Called once with the open device before the first pose."""
@@ -81,4 +82,8 @@ def make_pose_source(spec: str, **context: Any) -> PoseSource:
     factory, _usage = _REGISTRY[name]
     src = factory(arg or None, **context)
     src.spec = spec
+    if context.get("record") and not src.records:
+        src.close()
+        raise UsageError(f"--record saves a camera's frames; --pose {name} has none",
+                         "use --record with --pose camera:DEVICE")
     return src

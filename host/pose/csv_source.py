@@ -213,31 +213,28 @@ def interpolate(tr: Track, t: float) -> tuple[float, float, float] | None:
     return lerp(tr.x), lerp(tr.y), lerp(tr.theta)
 
 
-class CsvPose(PoseSource):
-    """Poses looked up by device time in a tracker export."""
+class TrackPose(PoseSource):
+    """Poses looked up by device time in a track that ``_load()`` (re)reads: a tracker
+    export here, a camera's or a video's frames in ``host.pose.camera``."""
 
-    name = "csv"
+    name = "track"
 
-    def __init__(self, path: str, offset: float = 0.0, sync: str | None = None,
-                 units: str | None = None, wait_s: float = 2.0):
-        self.path = Path(path)
+    def __init__(self, offset: float = 0.0, sync: str | None = None, wait_s: float = 2.0):
         self.offset = offset
         self.sync = sync
-        self.units = units
         self.wait_s = wait_s
         self._dev: Any = None
-        self.track = self._load()
+        self.track = Track([], [], [], [], "xytheta")
 
-    def _load(self) -> Track:
-        try:
-            text = self.path.read_text(encoding="utf-8-sig")
-        except FileNotFoundError:
-            raise UsageError(f"--pose csv: {self.path}: no such file",
-                             "give the tracker's CSV export") from None
-        except (OSError, UnicodeDecodeError) as e:
-            raise UsageError(f"--pose csv: cannot read {self.path} ({e})",
-                             "give the tracker's CSV export (UTF-8 text)") from None
-        return parse_track(text, str(self.path), self.units)
+    def _load(self) -> Track:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _no_data(self, device_t: float) -> UsageError:
+        lo, hi = self.track.t[0] + self.offset, self.track.t[-1] + self.offset
+        return UsageError(f"--pose {self.name}: no tracker data at device time {device_t:.3f} s "
+                          f"(the file covers {lo:.3f}..{hi:.3f} s in device time)",
+                          "check that the tracker is running and the clock offset "
+                          f"({self.name}:FILE,offset=S or sync=start)")
 
     def start(self, dev: Any) -> None:
         self._dev = dev
@@ -252,10 +249,11 @@ class CsvPose(PoseSource):
         deadline = time.monotonic() + self.wait_s
         torn: UsageError | None = None
         while True:
-            p = interpolate(self.track, device_t - self.offset)
+            p = interpolate(self.track, device_t - self.offset) if self.track.t else None
             if p is not None:
                 return Pose(p[0], p[1], p[2], device_t)
-            if device_t - self.offset < self.track.t[0] or time.monotonic() > deadline:
+            early = bool(self.track.t) and device_t - self.offset < self.track.t[0]
+            if early or time.monotonic() > deadline:
                 break
             time.sleep(0.05)
             try:
@@ -265,16 +263,37 @@ class CsvPose(PoseSource):
                 torn = e
         if torn is not None:
             raise torn
-        lo, hi = self.track.t[0] + self.offset, self.track.t[-1] + self.offset
-        raise UsageError(f"--pose csv: no tracker data at device time {device_t:.3f} s "
-                         f"(the file covers {lo:.3f}..{hi:.3f} s in device time)",
-                         "check that the tracker is running and the clock offset "
-                         "(csv:FILE,offset=S or sync=start)")
+        raise self._no_data(device_t)
 
     def pose(self) -> Pose:
         if self._dev is None:
-            raise UsageError("--pose csv: the source was not started", "call start(dev) first")
+            raise UsageError(f"--pose {self.name}: the source was not started",
+                             "call start(dev) first")
         return self.pose_at(float(self._dev.device_time()))
+
+
+class CsvPose(TrackPose):
+    """Poses looked up by device time in a tracker export."""
+
+    name = "csv"
+
+    def __init__(self, path: str, offset: float = 0.0, sync: str | None = None,
+                 units: str | None = None, wait_s: float = 2.0):
+        super().__init__(offset, sync, wait_s)
+        self.path = Path(path)
+        self.units = units
+        self.track = self._load()
+
+    def _load(self) -> Track:
+        try:
+            text = self.path.read_text(encoding="utf-8-sig")
+        except FileNotFoundError:
+            raise UsageError(f"--pose csv: {self.path}: no such file",
+                             "give the tracker's CSV export") from None
+        except (OSError, UnicodeDecodeError) as e:
+            raise UsageError(f"--pose csv: cannot read {self.path} ({e})",
+                             "give the tracker's CSV export (UTF-8 text)") from None
+        return parse_track(text, str(self.path), self.units)
 
     def describe(self) -> dict[str, Any]:
         return {"name": self.name, "spec": self.spec, "file": str(self.path),

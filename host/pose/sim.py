@@ -102,10 +102,14 @@ class SimPose(PoseSource):
         self._robot = {k: _field(entry, k) for k in ("preset", "surface", "seed", "speed")}
         self._client = ObserverClient(_field(entry, "observer", "observer_addr"))
 
-    def pose(self) -> Pose:
+    def truth(self) -> dict[str, Any]:
+        """The emulator's whole ground truth (contact points, angles ...), as a dict."""
         if self._client is None:
             self.start(None)
-        t = self._client.truth()
+        return dict(self._client.truth())
+
+    def pose(self) -> Pose:
+        t = self.truth()
         dt = t.get("device_t_s", t["t_s"])  # the firmware clock (restarts at a reset)
         return Pose(float(t["x_mm"]), float(t["y_mm"]), float(t["theta_deg"]), float(dt))
 

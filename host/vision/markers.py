@@ -1,0 +1,138 @@
+"""The marker layout on the robot and the floor, and the ArUco detector.
+
+Defaults: DICT_4X4_50, rear id 1, front id 2, world id 0, 30 mm markers. One marker
+at the robot's centre (``centre=ID``) replaces the rear/front pair: its x axis is the
+robot's +x (rear -> front). ``world_size`` is the floor reference's side (default the
+robot markers' ``size``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from typing import Any
+
+import cv2
+import numpy as np
+
+from host.errors import UsageError
+
+DICTS = {n[len("DICT_"):]: getattr(cv2.aruco, n) for n in dir(cv2.aruco)
+         if n.startswith("DICT_") and n.upper() == n}
+
+
+@dataclass(frozen=True)
+class MarkerLayout:
+    """Which marker is where, and how big (mm, the black square's side)."""
+
+    dict_name: str = "4X4_50"
+    rear: int | None = 1
+    front: int | None = 2
+    centre: int | None = None
+    world: int = 0
+    size_mm: float = 30.0
+    world_size_mm: float | None = None
+
+    @property
+    def world_side(self) -> float:
+        return self.world_size_mm if self.world_size_mm is not None else self.size_mm
+
+    @property
+    def robot_ids(self) -> tuple[int, ...]:
+        if self.centre is not None:
+            return (self.centre,)
+        return tuple(i for i in (self.rear, self.front) if i is not None)
+
+    def describe(self) -> dict[str, Any]:
+        return {"dict": self.dict_name, "rear": self.rear, "front": self.front,
+                "centre": self.centre, "world": self.world, "size_mm": self.size_mm,
+                "world_size_mm": self.world_side}
+
+    def dictionary(self) -> Any:
+        return cv2.aruco.getPredefinedDictionary(DICTS[self.dict_name])
+
+
+def dict_name(text: str) -> str:
+    """``DICT_4X4_50`` or ``4x4_50`` -> ``4X4_50``; UsageError for an unknown name."""
+    name = text.strip().upper()
+    name = name[len("DICT_"):] if name.startswith("DICT_") else name
+    if name not in DICTS:
+        raise UsageError(f"unknown ArUco dictionary {text!r}",
+                         "e.g. DICT_4X4_50, DICT_5X5_100, DICT_6X6_250, DICT_APRILTAG_36H11")
+    return name
+
+
+def _marker_id(layout: MarkerLayout, key: str, text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise UsageError(f"marker {key}={text!r} is not an id", f"e.g. {key}=3") from None
+    n = layout.dictionary().bytesList.shape[0]
+    if not 0 <= v < n:
+        raise UsageError(f"marker {key}={v} is not in DICT_{layout.dict_name} (ids 0..{n - 1})",
+                         "pick an id the dictionary has, or another dict=")
+    return v
+
+
+def _length(key: str, text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise UsageError(f"{key}={text!r} is not a length in mm", f"e.g. {key}=30") from None
+    if not 1.0 <= v <= 2000.0:
+        raise UsageError(f"{key}={v:g} mm is out of range", "a printed marker is 1..2000 mm")
+    return v
+
+
+MARKER_KEYS = ("rear", "front", "centre", "center", "world", "size", "world_size", "dict")
+
+
+def apply_options(layout: MarkerLayout, opts: dict[str, str]) -> MarkerLayout:
+    """The layout with ``rear=``, ``front=``, ``centre=``, ``world=``, ``size=``,
+    ``world_size=``, ``dict=`` applied (the dictionary first, so ids are checked in it)."""
+    if "dict" in opts:
+        layout = replace(layout, dict_name=dict_name(opts["dict"]))
+    for key, v in opts.items():
+        if key in ("rear", "front", "world"):
+            layout = replace(layout, **{key: _marker_id(layout, key, v)})
+        elif key in ("centre", "center"):
+            layout = replace(layout, centre=_marker_id(layout, key, v), rear=None, front=None)
+        elif key == "size":
+            layout = replace(layout, size_mm=_length(key, v))
+        elif key == "world_size":
+            layout = replace(layout, world_size_mm=_length(key, v))
+    ids = [layout.world, *layout.robot_ids]
+    if len(set(ids)) != len(ids):
+        raise UsageError(f"markers need different ids (world {layout.world}, robot "
+                         f"{', '.join(map(str, layout.robot_ids))})",
+                         "e.g. rear=1,front=2,world=0")
+    return layout
+
+
+def make_detector(layout: MarkerLayout) -> Any:
+    """``cv2.aruco.ArucoDetector`` for the layout's dictionary, sub-pixel corners on."""
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = cv2.aruco.CORNER_REFINE_SUBPIX
+    params.cornerRefinementWinSize = 4
+    params.cornerRefinementMaxIterations = 50
+    params.cornerRefinementMinAccuracy = 0.01
+    return cv2.aruco.ArucoDetector(layout.dictionary(), params)
+
+
+def grey(frame: np.ndarray) -> np.ndarray:
+    return frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+
+
+def detect(detector: Any, frame: np.ndarray) -> dict[int, np.ndarray]:
+    """Marker id -> its four corners (4x2 float32, ArUco order: TL, TR, BR, BL).
+    An id seen twice in a frame is ambiguous and dropped."""
+    corners, ids, _rej = detector.detectMarkers(grey(frame))
+    if ids is None:
+        return {}
+    seen: dict[int, np.ndarray] = {}
+    dup: set[int] = set()
+    for c, i in zip(corners, ids.ravel(), strict=True):
+        k = int(i)
+        if k in seen:
+            dup.add(k)
+        seen[k] = c.reshape(4, 2).astype(np.float32)
+    return {k: v for k, v in seen.items() if k not in dup}
