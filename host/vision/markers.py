@@ -122,10 +122,12 @@ def grey(frame: np.ndarray) -> np.ndarray:
     return frame if frame.ndim == 2 else cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
 
 
-def detect(detector: Any, frame: np.ndarray) -> dict[int, np.ndarray]:
+def detect(detector: Any, frame: np.ndarray, edges: bool = True) -> dict[int, np.ndarray]:
     """Marker id -> its four corners (4x2 float32, ArUco order: TL, TR, BR, BL).
-    An id seen twice in a frame is ambiguous and dropped."""
-    corners, ids, _rej = detector.detectMarkers(grey(frame))
+    An id seen twice in a frame is ambiguous and dropped. With ``edges`` the corners are
+    then moved to the intersections of lines fitted to the square's four edges."""
+    g = grey(frame)
+    corners, ids, _rej = detector.detectMarkers(g)
     if ids is None:
         return {}
     seen: dict[int, np.ndarray] = {}
@@ -135,4 +137,64 @@ def detect(detector: Any, frame: np.ndarray) -> dict[int, np.ndarray]:
         if k in seen:
             dup.add(k)
         seen[k] = c.reshape(4, 2).astype(np.float32)
-    return {k: v for k, v in seen.items() if k not in dup}
+    out = {k: v for k, v in seen.items() if k not in dup}
+    if edges:
+        out = {k: refine_by_edges(g, v) for k, v in out.items()}
+    return out
+
+
+def _edge_line(img: np.ndarray, a: np.ndarray, b: np.ndarray, n: int = 16,
+               half: float = 2.5) -> tuple[np.ndarray, np.ndarray] | None:
+    """A line (point, direction) through the 50 % crossings of the edge from a to b,
+    sampled across the edge at ``n`` places (white outside, black inside)."""
+    d = b - a
+    length = float(np.hypot(*d))
+    if length < 8:
+        return None
+    u = d / length
+    nrm = np.array([-u[1], u[0]])  # points into the marker (clockwise corners, y down)
+    ts = np.linspace(0.2, 0.8, n)
+    offs = np.arange(-half, half + 1e-9, 0.25)
+    pts = a[None, :] + ts[:, None] * d[None, :]
+    s = pts[:, None, :] + offs[None, :, None] * nrm[None, None, :]
+    prof = cv2.remap(img, s[..., 0].astype(np.float32), s[..., 1].astype(np.float32),
+                     cv2.INTER_LINEAR).astype(np.float64)
+    found = []
+    for p, row in zip(pts, prof, strict=True):
+        white, black = row[:2].mean(), row[-2:].mean()
+        if white - black < 20:
+            continue
+        level = (white + black) / 2
+        below = np.nonzero(row < level)[0]
+        if not below.size or below[0] == 0:
+            continue
+        j = below[0]
+        f = (row[j - 1] - level) / (row[j - 1] - row[j])
+        found.append(p + (offs[j - 1] + f * (offs[j] - offs[j - 1])) * nrm)
+    if len(found) < n // 2:
+        return None
+    q = np.array(found)
+    c = q.mean(axis=0)
+    _u, _s, vt = np.linalg.svd(q - c)
+    return c, vt[0]
+
+
+def refine_by_edges(img: np.ndarray, corners: np.ndarray) -> np.ndarray:
+    """Corners at the intersections of the fitted edge lines (unbiased for a blurred
+    straight edge, where a corner's own refinement is pulled into the black square);
+    the detector's corners where an edge cannot be fitted."""
+    c = corners.astype(np.float64)
+    lines = [_edge_line(img, c[k], c[(k + 1) % 4]) for k in range(4)]
+    out = corners.copy()
+    for k in range(4):  # corner k is where edge k-1 meets edge k
+        l0, l1 = lines[k - 1], lines[k]
+        if l0 is None or l1 is None:
+            continue
+        m = np.column_stack([l0[1], -l1[1]])
+        if abs(np.linalg.det(m)) < 1e-6:
+            continue
+        s = np.linalg.solve(m, l1[0] - l0[0])
+        p = l0[0] + s[0] * l0[1]
+        if np.hypot(*(p - c[k])) < 3.0:
+            out[k] = p
+    return out.astype(np.float32)
