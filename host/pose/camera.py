@@ -74,9 +74,10 @@ def _number(kind: str, key: str, text: str, lo: float, hi: float) -> float:
 
 @dataclass
 class _Frame:
-    host_t: float
+    host_t: float  # grabbed (minus latency=), host monotonic
     pose: Any  # RobotPose or None
     why: str
+    ready_t: float = 0.0  # when its pose was known, host monotonic
 
 
 def _device_at(dev: Any, host_t: float) -> float:
@@ -140,7 +141,7 @@ class CameraPose(TrackPose):
             if pose is not None and not self.poser.world.frozen:
                 pose, why = None, "the world reference is still being averaged"
             with self._lock:
-                self._frames.append(_Frame(host_t, pose, why))
+                self._frames.append(_Frame(host_t, pose, why, time.monotonic()))
                 self.grabbed += 1
             if self.recorder is not None:
                 self.recorder.write(frame, host_t, _device_at(self._dev, host_t), seen, pose,
@@ -167,6 +168,11 @@ class CameraPose(TrackPose):
                 raise self._no_data(None)
             time.sleep(0.02)
         self.track = self._load()
+
+    def latencies(self) -> list[float]:
+        """Seconds from each kept frame's grab to its pose (``make bench``)."""
+        with self._lock:
+            return [f.ready_t - f.host_t - self.latency_s for f in self._frames]
 
     def _has_pose(self) -> bool:
         with self._lock:

@@ -159,21 +159,19 @@ def _edge_line(img: np.ndarray, a: np.ndarray, b: np.ndarray, n: int = 16,
     s = pts[:, None, :] + offs[None, :, None] * nrm[None, None, :]
     prof = cv2.remap(img, s[..., 0].astype(np.float32), s[..., 1].astype(np.float32),
                      cv2.INTER_LINEAR).astype(np.float64)
-    found = []
-    for p, row in zip(pts, prof, strict=True):
-        white, black = row[:2].mean(), row[-2:].mean()
-        if white - black < 20:
-            continue
-        level = (white + black) / 2
-        below = np.nonzero(row < level)[0]
-        if not below.size or below[0] == 0:
-            continue
-        j = below[0]
-        f = (row[j - 1] - level) / (row[j - 1] - row[j])
-        found.append(p + (offs[j - 1] + f * (offs[j] - offs[j - 1])) * nrm)
-    if len(found) < n // 2:
+    white, black = prof[:, :2].mean(axis=1), prof[:, -2:].mean(axis=1)
+    level = (white + black)[:, None] / 2
+    below = prof < level
+    j = np.argmax(below, axis=1)  # the first sample darker than the mid level
+    ok = (white - black >= 20) & below.any(axis=1) & (j > 0)
+    if ok.sum() < n // 2:
         return None
-    q = np.array(found)
+    rows = np.nonzero(ok)[0]
+    j = j[ok]
+    a0, a1 = prof[rows, j - 1], prof[rows, j]
+    f = (a0 - level[rows, 0]) / (a0 - a1)
+    off = offs[j - 1] + f * (offs[j] - offs[j - 1])
+    q = pts[rows] + off[:, None] * nrm[None, :]  # the edge's points
     c = q.mean(axis=0)
     _u, _s, vt = np.linalg.svd(q - c)
     return c, vt[0]

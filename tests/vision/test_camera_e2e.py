@@ -62,3 +62,65 @@ def test_learning_through_the_camera_agrees_with_the_truth(fast_emulator, tmp_pa
             assert pick == tuple(best.states), task
         else:  # a near tie: the camera's pick is as good by the sim's own rewards
             assert pick in cost and best.cost - cost[pick] <= tol, task
+
+
+class _Hider:
+    """Learner progress: after ``after`` trials the camera stops seeing the robot."""
+
+    def __init__(self, scene, after: int):
+        self.scene, self.after = scene, after
+
+    def trial(self, record, est, done, total) -> None:
+        if done >= self.after:
+            self.scene.layout = self.scene.layout.__class__(rear=9, front=8)  # not drawn: 1, 2
+
+
+@pytest.mark.parametrize("fast_emulator", [{"speed": 8.0}], indirect=True)
+def test_markers_lost_mid_run_pause_the_run_with_the_reason(fast_emulator, tmp_path):
+    from host.device import Device
+    from host.learning.estimates import DEFAULT_WEIGHTS
+    from host.learning.rundir import RunDir
+    from host.learning.runner import RunPaused
+    from host.learning.session import make_learner, new_meta
+    from host.pose import make_pose_source
+
+    emu = fast_emulator
+    cam = PinholeCamera.looking_down(640, 360)
+    save(Intrinsics(640, 360, cam.matrix, cam.dist), tmp_path / "cam.toml")
+    with Device.open(emu.serial_url) as dev:
+        pose = make_pose_source(f"camera:synthetic,calib={tmp_path / 'cam.toml'},width=640,"
+                                "fps=20,world_frames=5,wait=1", emulator=emu)
+        with pose:
+            pose.start(dev)
+            run = RunDir.create("lost", tmp_path)
+            meta = new_meta(dev, "lost", rounds=1, weights=dict(DEFAULT_WEIGHTS), settle_s=0.6,
+                            pose=pose)
+            run.write_meta(meta)
+            learner = make_learner(dev, pose, run, meta,
+                                   progress=_Hider(pose.capture.scene, after=2))
+            with pytest.raises(RunPaused) as e:
+                learner.learn()
+    msg = e.value.message
+    assert msg.startswith("learning paused: ") and "the rear marker 1 is not seen" in msg
+    assert "learning trials are kept" in msg and "camera view" in e.value.hint
+    kept = [t for t in run.read_trials() if t.get("kind") == "learn" and t.get("ok")]
+    assert len(kept) == 2
+
+
+@pytest.mark.parametrize("fast_emulator", [{"speed": SPEED}], indirect=True)
+def test_gait_measured_through_the_camera(fast_emulator, tmp_path):
+    import json
+
+    cam = PinholeCamera.looking_down(960, 540)
+    save(Intrinsics(960, 540, cam.matrix, cam.dist), tmp_path / "cam.toml")
+    spec = (f"camera:synthetic,calib={tmp_path / 'cam.toml'},width=960,fps=12,"
+            "world_frames=10,wait=5")
+    assert manduca("calibrate", "--port", fast_emulator.serial_url).wait(timeout=60) == 0
+    p = manduca("gait", "01,10,11", "--cycles", "3", "--port", fast_emulator.serial_url,
+                "--pose", spec, "--record", str(tmp_path / "rec"), "--json")
+    out, err = p.communicate(timeout=120)
+    assert p.returncode == 0, err
+    got = json.loads(out)
+    assert got["cycles"] == 3 and got["dx_per_cycle"] > 3  # the inching gait moves forward
+    rows = (tmp_path / "rec" / "frames.csv").read_text().splitlines()
+    assert len(rows) > 10 and (tmp_path / "rec" / "video.avi").stat().st_size > 0
