@@ -86,6 +86,7 @@ def _register_calibrate(csub: Any) -> None:
     p.add_argument("--views", type=int, default=15, help="views to grab from --device (15)")
     p.add_argument("--dict", default="DICT_4X4_50", help="the board's ArUco dictionary")
     p.add_argument("--out", required=True, help="the calibration file to write (cam.toml)")
+    p.set_defaults(port=None)
 
 
 def _images(folder: str) -> list[Any]:
@@ -107,31 +108,43 @@ def _images(folder: str) -> list[Any]:
     return imgs
 
 
-def _grab_views(device: str, n: int, spec: Any) -> list[Any]:
-    """Frames from the camera in which the board is found, about 0.5 s apart."""
+def _grab_views(device: str, n: int, spec: Any, settings: dict[str, Any]) -> list[Any]:
+    """Frames from the camera in which the board is found and has moved since the last
+    view kept (its centre by 5 % of the frame width, or its size by 10 %)."""
     import cv2
+    import numpy as np
 
     from host.vision.calib import board_view
     from host.vision.capture import open_camera
 
     board = spec.board()
     det = cv2.aruco.CharucoDetector(board)
-    cam = open_camera(device)
+    cam = open_camera(device, **settings)
     views: list[Any] = []
-    last = 0.0
-    deadline = time.monotonic() + 30 + n
+    last: tuple[Any, float] | None = None
+    frames = 0
     try:
-        while len(views) < n and time.monotonic() < deadline:
+        while len(views) < n and frames < 200 * n:
             got = cam.read()
             if got is None:
                 break
-            if got[1] - last >= 0.5 and board_view(det, board, got[0]) is not None:
-                views.append(got[0])
-                last = got[1]
-                sys.stderr.write(f"\rview {len(views)}/{n} (move the board)")
+            frames += 1
+            v = board_view(det, board, got[0])
+            if v is None:
+                continue
+            pts = v[1].reshape(-1, 2)
+            here = (pts.mean(axis=0), float(np.ptp(pts, axis=0).prod()))
+            if last is not None and (np.hypot(*(here[0] - last[0])) < 0.05 * got[0].shape[1]
+                                     and abs(here[1] / last[1] - 1) < 0.1):
+                continue
+            views.append(got[0])
+            last = here
+            sys.stderr.write(f"view {len(views)}/{n} (move the board)\n")
     finally:
         cam.close()
-    sys.stderr.write("\n")
+    if frames == 0:
+        raise UsageError(f"camera {device} gave no frame", "check the camera (is another "
+                         "program using it?)")
     return views
 
 
@@ -144,7 +157,7 @@ def run_calibrate(args: argparse.Namespace) -> int:
     if not 1 <= args.views <= 200:
         raise UsageError(f"--views {args.views} is out of range", "use 6..200")
     frames = (_images(args.images) if args.images
-              else _grab_views(args.device or "0", args.views, spec))
+              else _grab_views(args.device or "0", args.views, spec, {"port": args.port}))
     res = calib.calibrate(spec, frames)
     calib.save(res.intrinsics, out)
     k = res.intrinsics.matrix

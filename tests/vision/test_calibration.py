@@ -101,3 +101,36 @@ def test_a_malformed_calibration_file_is_refused(tmp_path, text, words):
     bad.write_text(text)
     with pytest.raises(UsageError, match=words):
         calib.load(bad)
+
+
+class _BoardCamera:
+    """A camera that sees the board at each pose in turn, each pose for three frames."""
+
+    def __init__(self, views: list):
+        self.views, self.i = views, 0
+        self.size = (1280, 720)
+
+    def read(self):
+        if self.i >= 3 * len(self.views):
+            return None
+        self.i += 1
+        return self.views[(self.i - 1) // 3], float(self.i)
+
+    def close(self) -> None:
+        pass
+
+
+def test_calibration_from_a_camera_keeps_views_where_the_board_moved(views, tmp_path, capsys):
+    from host.vision.capture import register_device
+
+    d, scene = views
+    imgs = [cv2.imread(str(f)) for f in sorted(d.iterdir())]
+    register_device("test-board", lambda **_: _BoardCamera(imgs))
+    out = tmp_path / "cam.toml"
+    code, text, err = run(capsys, "camera", "calibrate", "--board", BOARD, "--device",
+                          "test-board", "--views", "8", "--out", str(out))
+    assert code == 0, err
+    assert err.count("(move the board)") == 8  # one view per pose, not three
+    assert "over 8 of 8 views" in text
+    f_true = scene.camera.matrix[0, 0]
+    assert abs(calib.load(out).fx - f_true) / f_true < 0.01
