@@ -232,3 +232,34 @@ def test_view_draws_the_markers(stage, tmp_path, capsys):
     assert "markers seen: 0, 1, 2; robot at x" in text
     img = cv2.imread(str(out))
     assert img.shape == (360, 640, 3) and (img[..., 1] > img[..., 0] + 60).any()  # green lines
+
+
+class _Stamps(SyntheticCamera):
+    """The stage camera, remembering the grab stamps it handed out."""
+
+    stamps: list[float] = []
+
+    def read(self):
+        got = super().read()
+        _Stamps.stamps.append(got[1])
+        return got
+
+
+def _open_stamps(layout=None, **_):
+    cam = _open_stage()
+    return _Stamps(cam.scene, cam.truth, fps=40.0)
+
+
+register_device("test-stamps", _open_stamps)
+
+
+def test_latency_moves_each_frame_back_in_time(stage):
+    cal, _ = stage
+    _Stamps.stamps = []
+    src = make_pose_source(f"camera:test-stamps,calib={cal},world_frames=3,latency=400")
+    with src:
+        src.start(_Dev())
+    grabbed = {round(t, 9) for t in _Stamps.stamps}
+    kept = [f.host_t + 0.4 for f in src._frames]
+    assert kept and all(round(t, 9) in grabbed for t in kept)
+    assert src.describe()["latency_s"] == 0.4
