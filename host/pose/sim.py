@@ -64,7 +64,7 @@ def find_emulator(port: str | None) -> Any:
     elif len(running) > 1:
         raise UsageError(f"--pose sim: {len(running)} emulators are running",
                          "name the one you mean with --port PATH")
-    return _field(running[0], "observer", "observer_addr")
+    return running[0]
 
 
 class SimPose(PoseSource):

@@ -61,7 +61,7 @@ class PinholeCamera:
 
     @classmethod
     def looking_down(cls, width: int = 1280, height: int = 720, field_mm: float = 600.0,
-                     tilt_deg: float = 12.0, centre: tuple[float, float] = (90.0, 40.0),
+                     tilt_deg: float = 12.0, centre: tuple[float, float] = (160.0, 80.0),
                      fx: float | None = None, dist: tuple[float, ...] = (
                          -0.12, 0.05, 0.0006, -0.0004, 0.0)) -> PinholeCamera:
         """A camera whose view is ``field_mm`` wide on the floor, aimed at ``centre``."""

@@ -42,7 +42,7 @@ def test_pose_error_against_the_truth_at_1280x720(seed):
 
 def test_the_field_is_600_mm_wide():
     cam = PinholeCamera.looking_down()
-    left, right = cam.project(np.array([[90 - 300.0, 40, 0], [90 + 300, 40, 0]]))
+    left, right = cam.project(np.array([[160 - 300.0, 80, 0], [160 + 300, 80, 0]]))
     assert abs(right[0] - left[0] - 1280) < 60  # distortion bends the edges a little
 
 

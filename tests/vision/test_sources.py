@@ -263,3 +263,16 @@ def test_latency_moves_each_frame_back_in_time(stage):
     kept = [f.host_t + 0.4 for f in src._frames]
     assert kept and all(round(t, 9) in grabbed for t in kept)
     assert src.describe()["latency_s"] == 0.4
+
+
+def test_the_synthetic_camera_finds_the_one_running_emulator(monkeypatch):
+    import hil_sim
+    from host.pose.sim import find_emulator
+
+    entry = {"serial": "/dev/pts/77", "observer": ("127.0.0.1", 4000), "preset": "midline-s"}
+    monkeypatch.setattr(hil_sim, "discover", lambda: [entry])
+    assert find_emulator(None) is entry  # the entry, whose observer SimPose then opens
+    assert find_emulator("auto") is entry
+    monkeypatch.setattr(hil_sim, "discover", lambda: [entry, dict(entry, serial="/dev/pts/78")])
+    with pytest.raises(UsageError, match="2 emulators are running"):
+        make_pose_source("camera:synthetic")
