@@ -164,10 +164,10 @@ def test_parse_delta():
 def test_registry_lists_the_built_in_sources_and_accepts_new_ones():
     from host.pose import PoseSource, register
 
-    assert {"sim", "csv", "manual"} <= set(available())
+    assert {"sim", "csv", "manual", "camera", "video"} <= set(available())
 
-    class Camera(PoseSource):
-        name = "camera"
+    class Camera(PoseSource):  # a name of its own: the real camera source stays registered
+        name = "testcam"
 
         def __init__(self, arg):
             self.arg = arg
@@ -175,9 +175,9 @@ def test_registry_lists_the_built_in_sources_and_accepts_new_ones():
         def pose(self):
             return Pose(0, 0, 0, 0)
 
-    register("camera", lambda arg, **_: Camera(arg), "camera:INDEX")
-    src = make_pose_source("camera:2")
-    assert src.arg == "2" and src.describe() == {"name": "camera", "spec": "camera:2"}
+    register("testcam", lambda arg, **_: Camera(arg), "testcam:INDEX")
+    src = make_pose_source("testcam:2")
+    assert src.arg == "2" and src.describe() == {"name": "testcam", "spec": "testcam:2"}
 
 
 def test_sim_source_reads_an_in_process_emulator_truth():
