@@ -250,7 +250,8 @@ def _register_track(sub: Any) -> None:
                     "--markers rear=1,front=2,world=0", run_track, device=False,
                     description="Detect the ArUco markers in every frame of a video and write "
                     "the robot's pose per frame as the CSV that --pose csv reads: t (s, the "
-                    "video's frame times), x, y (mm, in the world marker's frame: origin at "
+                    "video's frame times; for a --record folder the device times of its "
+                    "frames.csv), x, y (mm, in the world marker's frame: origin at "
                     "its centre, x along its x axis) and theta (deg, the rear->front "
                     "heading). Frames without the markers are left out.")
     p.add_argument("video", help="the video file (mp4, avi, mkv) or image sequence "

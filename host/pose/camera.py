@@ -13,7 +13,8 @@ Options, comma separated (both sources unless marked):
   ``width=``, ``height=``, ``fps=`` (asked of the camera), ``world_frames=N`` (30: world
   marker sightings averaged into the fixed world frame before the run starts);
 - video: ``offset=S``, ``sync=start`` (aligned as ``--pose csv`` aligns), ``fps=`` (for a
-  file without frame times).
+  file without frame times). A video that ``--record`` wrote takes its frames' device
+  times from the ``frames.csv`` beside it.
 
 A live frame is stamped with the host's monotonic time when it is grabbed and mapped to
 device time through the link's clock model; the pose at a device time is interpolated

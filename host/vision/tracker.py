@@ -49,7 +49,9 @@ def intrinsics_for(calib: str | None, size: tuple[int, int], what: str,
 
 def track_video(path: str | Path, layout: MarkerLayout, calib: str | None = None,
                 fps: float | None = None) -> tuple[list[FrameRecord], Intrinsics]:
-    """Every frame of the video with its robot pose (or the reason it has none)."""
+    """Every frame of the video with its robot pose (or the reason it has none). A video
+    that ``--record`` wrote keeps its frames' device times in the ``frames.csv`` beside
+    it; they replace the file's nominal frame times (so the track is in device time)."""
     det = make_detector(layout)
     frames: list[tuple[int, float, dict[int, np.ndarray]]] = []
     size = None
@@ -58,7 +60,25 @@ def track_video(path: str | Path, layout: MarkerLayout, calib: str | None = None
         frames.append((f.index, f.t, detect(det, f.image)))
     assert size is not None  # video_frames raised on an empty video
     cal = intrinsics_for(calib, size, f"video {path}")
+    times = None if fps else recorded_times(path, len(frames))
+    if times is not None:
+        frames = [(i, t, seen) for (i, _t, seen), t in zip(frames, times, strict=True)]
     return poses_of(frames, layout, cal), cal
+
+
+def recorded_times(video: str | Path, n: int) -> list[float] | None:
+    """The ``device_t`` column of the ``frames.csv`` that ``--record`` wrote beside the
+    video, if it has one increasing time for each of its ``n`` frames."""
+    f = Path(video).with_name("frames.csv")
+    try:
+        with f.open(newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        times = [float(r["device_t"]) for r in rows]
+    except (OSError, KeyError, TypeError, ValueError):
+        return None
+    if len(times) != n or any(b <= a for a, b in zip(times, times[1:], strict=False)):
+        return None
+    return times
 
 
 def poses_of(frames: Iterable[tuple[int, float, dict[int, np.ndarray]]], layout: MarkerLayout,

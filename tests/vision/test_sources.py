@@ -178,6 +178,13 @@ def test_camera_source_follows_the_robot_and_records(stage, tmp_path):
     assert len(rows) == src.grabbed and (rec / "video.avi").stat().st_size > 0
     assert rows[-1]["x"] and float(rows[-1]["device_t"]) > float(rows[0]["device_t"])
     assert rows[0]["note"] == "the world reference is still being averaged"
+    # re-processed, the recording's track is in device time (frames.csv), as --pose csv
+    # reads it without an offset
+    from host.vision.tracker import to_track, track_video
+
+    tr = to_track(track_video(rec / "video.avi", scene.layout, str(cal))[0])
+    posed = [float(r["device_t"]) for r in rows if r["x"]]
+    assert len(tr.t) >= len(posed) - 2 and set(tr.t) <= {float(r["device_t"]) for r in rows}
 
 
 def test_markers_lost_mid_run_pause_with_the_reason(stage):
