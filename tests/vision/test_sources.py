@@ -283,3 +283,25 @@ def test_the_synthetic_camera_finds_the_one_running_emulator(monkeypatch):
     monkeypatch.setattr(hil_sim, "discover", lambda: [entry, dict(entry, serial="/dev/pts/78")])
     with pytest.raises(UsageError, match="2 emulators are running"):
         make_pose_source("camera:synthetic")
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--markers", "rear"], "--markers"), (["--markers", "left=3"], "--markers"),
+    (["--size", "abc"], "size="), (["--dict", "DICT_9X9_1"], "dictionary"),
+    (["--fps", "0"], "--fps"), (["--markers", "rear=2"], "different ids"),
+])
+def test_track_bad_arguments(recorded, tmp_path, capsys, args, words):
+    d, _ = recorded
+    code, _out, err = run(capsys, "track", str(d / "run.avi"), "--out", str(tmp_path / "t.csv"),
+                          *args)
+    assert code == 2
+    assert_one_error(err, words)
+    assert not (tmp_path / "t.csv").exists()
+
+
+def test_track_output_folder_must_exist(recorded, tmp_path, capsys):
+    d, _ = recorded
+    code, _out, err = run(capsys, "track", str(d / "run.avi"), "--out",
+                          str(tmp_path / "no" / "t.csv"))
+    assert code == 2
+    assert_one_error(err, "does not exist")
