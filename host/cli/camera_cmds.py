@@ -35,6 +35,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     _register_track(sub)
 
 
+def _emulator_port(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--port", default="auto", help="with --device synthetic: the emulator it "
+                   "renders (its serial port; default the one running)")
+
+
 def _marker_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--markers", default="", metavar="rear=1,front=2,world=0",
                    help="marker ids: rear=, front=, world=, or centre= for one marker at the "
@@ -85,7 +90,7 @@ def _register_calibrate(csub: Any) -> None:
     p.add_argument("--views", type=int, default=15, help="views to grab from --device (15)")
     p.add_argument("--dict", default="DICT_4X4_50", help="the board's ArUco dictionary")
     p.add_argument("--out", required=True, help="the calibration file to write (cam.toml)")
-    p.set_defaults(port=None)
+    _emulator_port(p)
 
 
 def _images(folder: str) -> list[Any]:
@@ -171,11 +176,12 @@ def run_calibrate(args: argparse.Namespace) -> int:
 def _register_view(csub: Any) -> None:
     p = add_command(csub, "view", "a snapshot with the detected markers and axes drawn",
                     "manduca camera view --device 0 --calib cam.toml --out preview.png",
-                    run_view, description="Grab a few frames, detect the ArUco markers, and "
-                    "write the last frame with every marker outlined, the world and robot "
-                    "markers' axes drawn and the robot's pose printed: what a lab looks at "
-                    "when it places its camera.")
+                    run_view, device=False, description="Grab a few frames, detect the "
+                    "ArUco markers, and write the last frame with every marker outlined, the "
+                    "world and robot markers' axes drawn and the robot's pose printed: what a "
+                    "lab looks at when it places its camera.")
     p.add_argument("--device", default="0", help="camera index, path, URL, or synthetic (0)")
+    _emulator_port(p)
     p.add_argument("--frames", type=int, default=10, help="frames to average the world "
                    "marker over (10)")
     p.add_argument("--out", required=True, help="the PNG to write")

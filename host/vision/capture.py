@@ -55,6 +55,8 @@ class CvCamera:
             raise UsageError(f"camera {device!r} does not open",
                              "check the index (ls /dev/video*), the path or the stream URL, "
                              "and that no other program holds the camera")
+        # one frame buffered: a frame is stamped when grab() returns, so it must be fresh
+        self.cap.set(cv2.CAP_PROP_BUFFERSIZE, 1)
         for prop, v in ((cv2.CAP_PROP_FRAME_WIDTH, width), (cv2.CAP_PROP_FRAME_HEIGHT, height),
                         (cv2.CAP_PROP_FPS, fps)):
             if v:
