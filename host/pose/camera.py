@@ -124,29 +124,33 @@ class CameraPose(TrackPose):
 
     # ------------------------------------------------------------ the grabbing thread
     def _run(self) -> None:
+        try:
+            while not self._stop.is_set() and self._grab_one():
+                pass
+        except Exception as e:  # a driver, stream or disk error ends the camera, with words
+            self._ended = f"the camera failed ({type(e).__name__}: {e})"
+
+    def _grab_one(self) -> bool:
+        """Grab, detect and store one frame; False when the camera has ended."""
         from host.vision.markers import detect
 
-        while not self._stop.is_set():
-            try:
-                got = self.capture.read()
-            except Exception as e:  # a driver or stream error ends the camera, with words
-                got, self._ended = None, f"the camera failed ({e})"
-            if got is None:
-                self._ended = self._ended or "the camera stopped delivering frames"
-                return
-            frame, stamp = got
-            host_t = stamp - self.latency_s
-            seen = detect(self.detector, frame)
-            p = self.poser(seen)
-            pose, why = (None, p) if isinstance(p, str) else (p, "")
-            if pose is not None and not self.poser.world.frozen:
-                pose, why = None, "the world reference is still being averaged"
-            with self._lock:
-                self._frames.append(_Frame(host_t, pose, why, time.monotonic()))
-                self.grabbed += 1
-            if self.recorder is not None:
-                self.recorder.write(frame, host_t, _device_at(self._dev, host_t), seen, pose,
-                                    why)
+        got = self.capture.read()
+        if got is None:
+            self._ended = "the camera stopped delivering frames"
+            return False
+        frame, stamp = got
+        host_t = stamp - self.latency_s
+        seen = detect(self.detector, frame)
+        p = self.poser(seen)
+        pose, why = (None, p) if isinstance(p, str) else (p, "")
+        if pose is not None and not self.poser.world.frozen:
+            pose, why = None, "the world reference is still being averaged"
+        with self._lock:
+            self._frames.append(_Frame(host_t, pose, why, time.monotonic()))
+            self.grabbed += 1
+        if self.recorder is not None:
+            self.recorder.write(frame, host_t, _device_at(self._dev, host_t), seen, pose, why)
+        return True
 
     def start(self, dev: Any) -> None:
         """Start grabbing; return once the world frame is fixed and the robot is seen."""
@@ -180,14 +184,14 @@ class CameraPose(TrackPose):
             return any(f.pose is not None for f in self._frames)
 
     def _load(self) -> Track:
-        from host.vision.tracker import to_track
+        from host.vision.tracker import FrameRecord, to_track
 
         with self._lock:
             frames = list(self._frames)
         if not any(f.pose is not None for f in frames):
             raise self._no_data(None)
-        recs = [_Rec(_device_at(self._dev, f.host_t), f.pose) for f in frames]
-        return to_track(recs)  # type: ignore[arg-type]
+        return to_track(FrameRecord(i, _device_at(self._dev, f.host_t), {}, f.pose)
+                        for i, f in enumerate(frames))
 
     def _no_data(self, device_t: float | None) -> UsageError:
         """Why there is no pose: the camera ended, gave no frame, or the markers are not
@@ -225,12 +229,6 @@ class CameraPose(TrackPose):
         self.capture.close()
         if self.recorder is not None:
             self.recorder.close()
-
-
-@dataclass
-class _Rec:  # what tracker.to_track reads
-    t: float
-    pose: Any
 
 
 class VideoPose(TrackPose):

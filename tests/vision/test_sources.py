@@ -305,3 +305,33 @@ def test_track_output_folder_must_exist(recorded, tmp_path, capsys):
                           str(tmp_path / "no" / "t.csv"))
     assert code == 2
     assert_one_error(err, "does not exist")
+
+
+class _Unplugged(SyntheticCamera):
+    """The stage camera, unplugged after ``frames`` frames (the driver raises, or ends)."""
+
+    def __init__(self, frames: int, how: str):
+        cam = _open_stage()
+        super().__init__(cam.scene, cam.truth, fps=40.0)
+        self.left, self.how = frames, how
+
+    def read(self):
+        self.left -= 1
+        if self.left < 0:
+            if self.how == "raise":
+                raise OSError("select() timeout")
+            return None
+        return super().read()
+
+
+@pytest.mark.parametrize("how,words", [("raise", "the camera failed (OSError: select"),
+                                       ("end", "the camera stopped delivering frames")])
+def test_an_unplugged_camera_pauses_with_the_reason(stage, how, words):
+    cal, _ = stage
+    register_device(f"test-unplug-{how}", lambda **_: _Unplugged(6, how))
+    src = make_pose_source(f"camera:test-unplug-{how},calib={cal},world_frames=3,wait=0.3")
+    with src:
+        src.start(_Dev())
+        with pytest.raises(UsageError, match=words) as e:
+            src.pose_at(src._dev.device_time() + 1.0)
+    assert "after 6 frames" in e.value.message and "resume" in e.value.hint
