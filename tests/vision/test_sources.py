@@ -324,7 +324,7 @@ class _Unplugged(SyntheticCamera):
         return super().read()
 
 
-@pytest.mark.parametrize("how,words", [("raise", "the camera failed (OSError: select"),
+@pytest.mark.parametrize("how,words", [("raise", r"the camera failed \(OSError: select"),
                                        ("end", "the camera stopped delivering frames")])
 def test_an_unplugged_camera_pauses_with_the_reason(stage, how, words):
     cal, _ = stage
