@@ -37,6 +37,7 @@ from host.pose.csv_source import Track, TrackPose
 _CAMERA_KEYS = ("calib", "wait", "latency", "width", "height", "fps", "world_frames")
 _VIDEO_KEYS = ("calib", "wait", "offset", "sync", "fps")
 _KEEP_FRAMES = 3000  # frames kept for look-ups (100 s at 30 fps)
+_START_S = 5.0  # seconds a camera may take to deliver its first frame, on top of wait=
 
 
 def parse_options(kind: str, arg: str | None, keys: tuple[str, ...]
@@ -163,9 +164,11 @@ class CameraPose(TrackPose):
                                      self.layout)
         self._thread = threading.Thread(target=self._run, name="camera", daemon=True)
         self._thread.start()
-        deadline = time.monotonic() + self.wait_s
-        seen_world = 0
+        deadline = time.monotonic() + self.wait_s + _START_S  # a camera takes a while to start
+        seen_world, started = 0, False
         while not self._has_pose():
+            if not started and self.grabbed:  # frames come: from now on, wait= applies
+                started, deadline = True, time.monotonic() + self.wait_s
             if self.poser.world.count > seen_world:  # averaging: progress, so wait on
                 seen_world = self.poser.world.count
                 deadline = time.monotonic() + self.wait_s
