@@ -56,11 +56,24 @@ def test_too_few_views_are_refused(views, tmp_path, capsys):
     assert not (tmp_path / "cam.toml").exists()
 
 
-def test_a_wrong_board_gives_a_high_rms_or_no_views(views, tmp_path, capsys):
-    d, _ = views  # the photos show 7x5 squares; told 5x7 the corners do not match up
-    code, _out, err = run(capsys, "camera", "calibrate", "--board", "charuco:5x7,30,22",
-                          "--images", str(d), "--out", str(tmp_path / "cam.toml"))
-    assert code == 2 and "Traceback" not in err
+def test_views_no_one_camera_explains_are_refused(tmp_path, capsys):
+    """Photos from three different cameras in one folder: no single lens fits them."""
+    from host.vision.synthetic import PinholeCamera
+
+    b = PinholeCamera.looking_down(fx=600, dist=(0.3, -0.2, 0.01, 0.01, 0))
+    b.matrix[:2, 2] += (120, -80)
+    c = PinholeCamera.looking_down(fx=1500, dist=(-0.3, 0.1, -0.01, 0.01, 0))
+    c.matrix[0, 2] -= 120
+    scenes = [Scene(seed=5), Scene(seed=6, camera=b), Scene(seed=7, camera=c)]
+    board = calib.parse_board(BOARD).board()
+    for i, (r, t) in enumerate(charuco_poses(12, seed=2)):
+        cv2.imwrite(str(tmp_path / f"v{i:02d}.png"),
+                    scenes[i % 3].charuco_view(board, (210, 150), r, t))
+    code, _out, err = run(capsys, "camera", "calibrate", "--board", BOARD, "--images",
+                          str(tmp_path), "--out", str(tmp_path / "cam.toml"))
+    assert code == 2
+    assert_one_error(err, "RMS reprojection error", "above 1 px", "--board")
+    assert not (tmp_path / "cam.toml").exists()
 
 
 @pytest.mark.parametrize("board", ["chess:7x5,30,22", "charuco:7x5,30", "charuco:7x5,20,22",
