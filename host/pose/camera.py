@@ -8,7 +8,8 @@ Options, comma separated (both sources unless marked):
   instead of the pair), ``world=ID`` (0), ``size=MM`` (30), ``world_size=MM`` (``size``),
   ``dict=NAME`` (DICT_4X4_50);
 - ``calib=cam.toml`` (``manduca camera calibrate``; without it nominal intrinsics, with
-  a note), ``wait=S`` (2: seconds without a pose before the run pauses);
+  a note), ``wait=S`` (2: seconds without a pose before the run pauses; a camera gets
+  5 s more for its first frame);
 - camera: ``latency=MS`` (the camera's own delay, subtracted from each grab time),
   ``width=``, ``height=``, ``fps=`` (asked of the camera), ``world_frames=N`` (30: world
   marker sightings averaged into the fixed world frame before the run starts);
