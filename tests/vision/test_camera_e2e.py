@@ -5,7 +5,9 @@ occluded frame) renders the emulator's truth in the learner's own process; the f
 through the whole pipeline: detection, solvePnP, the floor projection, host-time stamps
 mapped to device time by the link's clock model, interpolation at the measuring moment.
 
-Two runs of two rounds each on one emulator at 4x: camera first, then sim. Agreement is
+Every transition the camera measured is first checked against the truth at the same
+device times (a truth log kept during the run): within the pose goal, 0.5 mm and 0.3 deg.
+Then two runs of two rounds each on one emulator at 4x: camera first, then sim. Agreement is
 judged on the rewards' common scale (1 per mm, 1 per degree): every mean within 5 % of
 the largest |mean| of the sim file. The emulator's trial-to-trial noise is part of the
 difference, since the two runs are different trials. The gaits must be the same wherever
@@ -15,10 +17,15 @@ pick must score within it of the best by the sim's rewards.
 
 from __future__ import annotations
 
+import json
+import math
+import threading
+
 import numpy as np
 import pytest
 
 from host.gaits import optimize
+from host.learning.frame import Pose, robot_frame_delta
 from host.rewards import load
 from host.vision.calib import Intrinsics, save
 from host.vision.synthetic import PinholeCamera
@@ -29,11 +36,58 @@ SPEED = 4.0  # the camera's 12 fps are 0.33 s of device time apart, under the 0.
 TASKS = ("translate+x", "translate-x")
 
 
+class _TruthLog:
+    """The emulator's truth, sampled as fast as it answers, stamped with device time."""
+
+    def __init__(self, emu):
+        self.emu, self.rows = emu, []
+        self.stop = threading.Event()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self) -> None:
+        while not self.stop.is_set():
+            t = self.emu.truth()
+            if not self.rows or t["device_t_s"] > self.rows[-1][0]:
+                self.rows.append((t["device_t_s"], t["x_mm"], t["y_mm"], t["theta_deg"]))
+            self.stop.wait(0.002)
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop.set()
+        self.thread.join()
+
+    def pose_at(self, device_t: float) -> Pose:
+        a = np.array(self.rows)
+        return Pose(*(float(np.interp(device_t, a[:, 0], a[:, k])) for k in (1, 2, 3)),
+                    device_t)
+
+
 def _learn(emu, pose: str, name: str, runs) -> None:
     p = manduca("learn", "--port", emu.serial_url, "--pose", pose, "--rounds", "2",
                 "--settle", "0.6", "--name", name, "--runs-dir", str(runs), "--quiet")
     _out, err = p.communicate(timeout=240)
     assert p.returncode == 0, err
+
+
+def _same_trials_agree(trials, truth: _TruthLog) -> None:
+    """Each transition as the camera measured it against the truth at the same device
+    times (the frames' grab stamps went through the link's clock model)."""
+    worst = [0.0, 0.0]
+    n = 0
+    for ln in trials.read_text().splitlines():
+        r = json.loads(ln)
+        if r.get("kind") != "learn" or not r.get("ok"):
+            continue
+        d = robot_frame_delta(truth.pose_at(r["pose0"][3]), truth.pose_at(r["pose1"][3]))
+        worst[0] = max(worst[0], math.hypot(r["dx_mm"] - d.dx_mm, r["dy_mm"] - d.dy_mm))
+        worst[1] = max(worst[1], abs(r["dtheta_deg"] - d.dtheta_deg))
+        n += 1
+    print(f"{n} trials: the camera's delta within {worst[0]:.3f} mm, {worst[1]:.3f} deg "
+          "of the truth's")
+    assert n == 24 and worst[0] <= 0.5 and worst[1] <= 0.3
 
 
 @pytest.mark.parametrize("fast_emulator", [{"speed": SPEED}], indirect=True)
@@ -42,7 +96,9 @@ def test_learning_through_the_camera_agrees_with_the_truth(fast_emulator, tmp_pa
     save(Intrinsics(960, 540, cam.matrix, cam.dist), tmp_path / "cam.toml")
     spec = (f"camera:synthetic,calib={tmp_path / 'cam.toml'},width=960,height=540,fps=12,"
             "world_frames=10,wait=5")
-    _learn(fast_emulator, spec, "cam", tmp_path)
+    with _TruthLog(fast_emulator) as truth:
+        _learn(fast_emulator, spec, "cam", tmp_path)
+    _same_trials_agree(tmp_path / "cam" / "trials.jsonl", truth)
     _learn(fast_emulator, "sim", "sim", tmp_path)
     rc, rs = load(tmp_path / "cam" / "rewards.json"), load(tmp_path / "sim" / "rewards.json")
     scale = max(float(np.nanmax(np.abs(rs.T[m]))) for m in ("Tx", "Ty", "Ttheta"))
