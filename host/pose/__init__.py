@@ -1,7 +1,7 @@
 """Pose sources: where the robot is, for learning and for measuring gaits.
 
-``make_pose_source("sim" | "csv:FILE" | "manual", **context)`` builds one;
-``register(name, factory, usage)`` adds a new kind (a camera, later).
+``make_pose_source("sim" | "csv:FILE" | "manual" | "camera:DEVICE" | "video:FILE",
+**context)`` builds one; ``register(name, factory, usage)`` adds a new kind.
 """
 
 from host.learning.frame import Delta, Pose, robot_frame_delta

@@ -28,6 +28,9 @@ class Recorder:
         if self.dir.exists() and not self.dir.is_dir():
             raise UsageError(f"--record {self.dir} is a file, not a folder",
                              "give a folder, e.g. --record runs/cam-1")
+        if (self.dir / "video.avi").exists() or (self.dir / "frames.csv").exists():
+            raise UsageError(f"--record {self.dir} already holds a recording",
+                             "give a new folder for this run, e.g. --record runs/cam-2")
         try:
             self.dir.mkdir(parents=True, exist_ok=True)
         except OSError as e:

@@ -335,3 +335,14 @@ def test_an_unplugged_camera_pauses_with_the_reason(stage, how, words):
         with pytest.raises(UsageError, match=words) as e:
             src.pose_at(src._dev.device_time() + 1.0)
     assert "after 6 frames" in e.value.message and "resume" in e.value.hint
+
+
+def test_record_will_not_overwrite_a_recording(stage, tmp_path):
+    cal, _ = stage
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    (rec / "frames.csv").write_text("frame\n")
+    src = make_pose_source(f"camera:test-stage,calib={cal}", record=str(rec))
+    with src, pytest.raises(UsageError, match="already holds a recording"):
+        src.start(_Dev())
+    assert (rec / "frames.csv").read_text() == "frame\n"
