@@ -53,23 +53,16 @@ venv: $(STAMP) host-native
 
 # ------------------------------------------------------------------ system packages
 # Installed with apt-get when missing and permitted (root or passwordless sudo,
-# and MANDUCA_NO_APT unset). Tests that need a missing one skip loudly.
+# and MANDUCA_NO_APT unset) by tests/tools/sys_deps.sh; "a|b" = a, else b.
+# Tests that need a missing one skip loudly; with MANDUCA_REQUIRE_TOOLS=1 (.ci/run)
+# a missing package or tool is an error naming it. The stamp means "all installed".
 
-SYS_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm clang libclang-rt-14-dev valgrind
+SYS_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm clang \
+                libclang-rt-dev|libclang-rt-14-dev valgrind stress-ng
 SYS_STAMP    := $(BUILD)/.sys-deps
 
-$(SYS_STAMP):
-	@mkdir -p $(BUILD)
-	@missing=""; for p in $(SYS_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
-	if [ -z "$$missing" ]; then exit 0; fi; \
-	if [ -n "$${MANDUCA_NO_APT:-}" ]; then \
-	  echo "!!! NOTICE: missing system packages:$$missing (MANDUCA_NO_APT set); tests that need them will SKIP"; exit 0; fi; \
-	if [ "$$(id -u)" = 0 ]; then sudo=""; elif sudo -n true 2>/dev/null; then sudo="sudo -n"; else \
-	  echo "!!! NOTICE: missing system packages:$$missing and no root to apt-get them; tests that need them will SKIP"; exit 0; fi; \
-	echo "installing system packages:$$missing"; \
-	( $$sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$sudo apt-get install -y -qq --no-install-recommends $$missing ) >$(BUILD)/apt.log 2>&1 \
-	  || echo "!!! NOTICE: apt-get failed (see build/apt.log); tests that need$$missing will SKIP"
-	@touch $@
+$(SYS_STAMP): $(ROOT)/tests/tools/sys_deps.sh $(ROOT)/Makefile
+	@$(SHELL) $< $@ $(BUILD)/apt.log $(foreach p,$(SYS_PACKAGES),'$(p)')
 
 sys-deps: $(SYS_STAMP)
 

@@ -122,13 +122,20 @@ qemu-smoke: $(FW_QEMU_ELF) $(STAMP)
 fw-cross-test: firmware
 	@echo "firmware cross-build and budget check: 1 passed, 0 failed"
 
+# A missing tool skips loudly; with MANDUCA_REQUIRE_TOOLS=1 (CI) it is a failure.
+# $(1) = tool, $(2) = what is not checked, $(3) = packages
+define tool_missing
+	@if [ "$${MANDUCA_REQUIRE_TOOLS:-0}" != 0 ]; then \
+	  echo "error: $(1) not found, so these cannot run: $(2) (MANDUCA_REQUIRE_TOOLS is set); hint: apt-get install $(3)"; \
+	  echo "0 passed, 1 failed"; exit 1; fi; \
+	echo "!!! NOTICE: $(1) not found, SKIPPED: $(2) (apt-get install $(3))"; echo "0 passed, 0 failed"
+endef
+
 fw-cross-skip:
-	@echo "!!! NOTICE: $(ARM_CC) not found: the STM32F411 cross-build, its 32 KiB/8 KiB budget check and qemu-smoke are SKIPPED (apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi)"
-	@echo "0 passed, 0 failed"
+	$(call tool_missing,$(ARM_CC),the STM32F411 cross-build with its 32 KiB/8 KiB budget check and qemu-smoke,gcc-arm-none-eabi libnewlib-arm-none-eabi)
 
 qemu-smoke-skip:
-	@echo "!!! NOTICE: $(QEMU_SYSTEM_ARM) not found: qemu-smoke (HELLO/PING/INFO/sensor faults on the real ARM image) is SKIPPED (apt-get install qemu-system-arm)"
-	@echo "0 passed, 0 failed"
+	$(call tool_missing,$(QEMU_SYSTEM_ARM),qemu-smoke (HELLO/PING/INFO/sensor faults on the real ARM image),qemu-system-arm)
 
 # The port's own logic on the host (STM32 addresses mmap'ed): the flash config log
 # with emulated erase/program, and the I2C1 / USART2 interrupt state machines.

@@ -3,12 +3,15 @@
 ``--port`` runs the end-to-end tests against a real board (e.g. /dev/ttyACM0)
 instead of the emulator; tests that need the emulator's ground truth or fault
 injection are skipped then, with the reason. A real board is one device, so
-``--port`` refuses pytest-xdist workers (``-n 0``). Missing tools skip loudly.
+``--port`` refuses pytest-xdist workers (``-n 0``). Missing tools skip loudly, or fail
+with the package to install when MANDUCA_REQUIRE_TOOLS=1 (CI, .ci/run).
 """
 
 from __future__ import annotations
 
+import os
 import shutil
+from typing import NoReturn
 
 import pytest
 from hypothesis import settings
@@ -51,12 +54,39 @@ def emulator(request: pytest.FixtureRequest):
         yield emu
 
 
+# The Debian packages that bring each tool (the Makefile's SYS_PACKAGES installs them).
+TOOL_PACKAGES = {
+    "arm-none-eabi-gcc": "gcc-arm-none-eabi libnewlib-arm-none-eabi",
+    "arm-none-eabi-size": "binutils-arm-none-eabi",
+    "qemu-system-arm": "qemu-system-arm",
+    "clang": "clang",
+    "valgrind": "valgrind",
+    "cc": "gcc",
+    "make": "make",
+}
+
+
+def tools_required() -> bool:
+    """MANDUCA_REQUIRE_TOOLS=1 (set by .ci/run): a missing tool fails instead of skipping."""
+    return os.environ.get("MANDUCA_REQUIRE_TOOLS", "0") not in ("", "0")
+
+
+def missing_tool(what: str, package: str) -> NoReturn:
+    """Fail (MANDUCA_REQUIRE_TOOLS) or skip loudly: `what` is untested without `package`."""
+    if tools_required():
+        pytest.fail(f"{what} (MANDUCA_REQUIRE_TOOLS is set, so this is a failure); "
+                    f"hint: apt-get install {package}", pytrace=False)
+    pytest.skip(f"SKIPPED LOUDLY: {what} (make test installs it with apt-get when run "
+                f"as root: apt-get install {package})")
+
+
 def require_tool(name: str, why: str) -> str:
-    """Path of a command-line tool, or a loud skip naming it and what it is for."""
+    """Path of a command-line tool, or a loud skip naming it, its package and what it is for
+    (a failure under MANDUCA_REQUIRE_TOOLS=1)."""
     path = shutil.which(name)
     if path is None:
-        pytest.skip(f"SKIPPED LOUDLY: `{name}` is not installed, so {why} is not tested "
-                    f"(make test installs it with apt-get when run as root)")
+        missing_tool(f"`{name}` is not installed, so {why} is not tested",
+                     TOOL_PACKAGES.get(name, name))
     return path
 
 

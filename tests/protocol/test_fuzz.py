@@ -8,7 +8,7 @@ import pytest
 
 from protocol.fuzz import run as fuzz_run
 from tests.buildlock import make_in_root
-from tests.conftest import require_tool
+from tests.conftest import missing_tool, require_tool
 
 ROOT = Path(__file__).resolve().parents[2]
 FUZZER = ROOT / "build" / "protocol" / "fuzz_frame"
@@ -19,8 +19,8 @@ def test_short_fuzz_run_finds_no_crash(tmp_path: Path) -> None:
     require_tool("clang", "libFuzzer on the C frame decoder")
     res = make_in_root("-s", str(FUZZER), capture_output=True, text=True)
     if res.returncode != 0 and "libclang_rt" in res.stderr:
-        pytest.skip("SKIPPED LOUDLY: clang has no libFuzzer/ASan runtime (apt-get install "
-                    "libclang-rt-dev), so the fuzz run is not tested")
+        missing_tool("clang has no libFuzzer/ASan runtime, so the fuzz run is not tested",
+                     "libclang-rt-dev")
     assert res.returncode == 0, res.stderr
     execs, crashes, _, note = fuzz_run.run(FUZZER, 5, tmp_path)
     assert crashes == 0, f"libFuzzer found a crash: {note}"

@@ -1,0 +1,1 @@
+"""Scripts behind make targets (sys-deps, test-stress) and their tests."""
