@@ -172,3 +172,17 @@ def test_a_skipped_c_target_fails_when_tools_are_required(tmp_path: Path, target
     r = _make(fake, target, MANDUCA_REQUIRE_TOOLS="1")
     assert r.returncode != 0
     assert "0 passed, 1 failed" in r.stdout and "apt-get install" in r.stdout
+
+
+def test_require_tool_skips_loudly_or_fails_when_required(monkeypatch: pytest.MonkeyPatch,
+                                                         tmp_path: Path) -> None:
+    from tests.conftest import require_tool
+
+    assert require_tool("sh", "the shell").endswith("/sh")
+    monkeypatch.setenv("PATH", str(tmp_path))  # nothing on it: valgrind is missing
+    monkeypatch.delenv("MANDUCA_REQUIRE_TOOLS", raising=False)
+    with pytest.raises(pytest.skip.Exception, match="SKIPPED LOUDLY.*apt-get install valgrind"):
+        require_tool("valgrind", "memcheck")
+    monkeypatch.setenv("MANDUCA_REQUIRE_TOOLS", "1")
+    with pytest.raises(pytest.fail.Exception, match="memcheck.*apt-get install valgrind"):
+        require_tool("valgrind", "memcheck")
