@@ -36,6 +36,29 @@ def _motors_stopped(emu: Emulator, device_s: float = 0.3) -> bool:
     return emu.truth()["duty"] == [0.0, 0.0]
 
 
+def _moving(emu: Emulator, device_s: float = 0.5) -> bool:
+    """A motor is driven (truth duty not 0) within `device_s` of device time, checked every
+    5 ms: the premise of "the fault stopped the motors"."""
+    for _ in range(int(device_s / 0.005)):
+        if any(emu.truth()["duty"]):
+            return True
+        emu.wait_device(0.005)
+    return False
+
+
+def _start_gait(emu: Emulator, host: FrameHost) -> None:
+    """An endless hop gait (00 <-> 11), once a motor is seen driven."""
+    host.ok("RUN_GAIT", {"states": [0, 3], "cycles": 0, "dwell_ms": 0})
+    assert _moving(emu), "the gait never drove a motor"
+
+
+def _never_moved(emu: Emulator, encoder: list[int], device_s: float = 0.3) -> bool:
+    """No motor was driven for `device_s` and the encoders did not move since `encoder`."""
+    if _moving(emu, device_s):
+        return False
+    return emu.truth()["encoder"] == encoder
+
+
 def _fault_event(host: FrameHost, bit: str, device_s: float, since: int = 0):
     return host.event("FAULT", device_s, since=since,
                       pred=lambda f: f.fields["faults"] & fault_bit(bit))
@@ -43,6 +66,7 @@ def _fault_event(host: FrameHost, bit: str, device_s: float, since: int = 0):
 
 def test_accel_nack_is_a_sensor_fault(emu: Emulator, host: FrameHost) -> None:
     mark = len(host.frames)
+    _start_gait(emu, host)
     emu.inject("accel_nack", mech=1)
     assert "accel_nack:1" in emu.truth()["faults"]
     ev = _fault_event(host, "sensor", 1.0, since=mark)
@@ -75,17 +99,19 @@ def test_accel_stuck_ends_the_transition_without_success(emu: Emulator, host: Fr
 
 def test_accel_stuck_before_a_transition_refuses_it(emu: Emulator, host: FrameHost) -> None:
     mark = len(host.frames)
+    encoder = emu.truth()["encoder"]
     emu.inject("accel_stuck", mech=1)
     ev = _fault_event(host, "sensor", 1.0, since=mark)
     assert ev is not None and ev.fields["mech"] == 1
     nack = host.request("SET_STATE", {"behaviour": [1, 0]})
     assert nack.name == "NACK" and nack.fields["code"] == ERRORS["fault_active"]
     assert nack.fields["detail"] & fault_bit("sensor")
-    assert _motors_stopped(emu)
+    assert _never_moved(emu, encoder)  # the refused transition never drove a motor
 
 
 def test_accel_bias_makes_samples_implausible(emu: Emulator, host: FrameHost) -> None:
     mark = len(host.frames)
+    _start_gait(emu, host)
     emu.inject("accel_bias", mech=2, g=1.5)
     assert _fault_event(host, "sensor", 2.0, since=mark) is not None
     assert _motors_stopped(emu)
@@ -93,6 +119,7 @@ def test_accel_bias_makes_samples_implausible(emu: Emulator, host: FrameHost) ->
 
 def test_accel_noise_is_caught(emu: Emulator, host: FrameHost) -> None:
     mark = len(host.frames)
+    _start_gait(emu, host)
     emu.inject("accel_noise", mech=2, g=1.0)
     assert _fault_event(host, "sensor", 2.0, since=mark) is not None
     assert _motors_stopped(emu)
@@ -128,8 +155,7 @@ def test_i2c_bus_stuck_mid_gait_is_a_sensor_fault_of_both(emu: Emulator, host: F
     # both LIS3DH share the bus: SDA held low times every transfer out in the port; the
     # driver counts them, both sensors fault, the gait ends and the motors stop, and the
     # core keeps answering (no transfer blocks the tick)
-    host.ok("RUN_GAIT", {"states": [0, 3], "cycles": 0, "dwell_ms": 0})
-    emu.wait_device(0.05)
+    _start_gait(emu, host)
     mark = len(host.frames)
     before = emu.truth()["i2c_transfers"]
     emu.inject("i2c_stuck")
@@ -185,7 +211,7 @@ def test_brownout_resets_the_firmware(emu: Emulator, host: FrameHost) -> None:
     before = emu.truth()["resets"]
     mark = len(host.frames)
     host.ok("SET_STATE", {"behaviour": [1, 1]})
-    emu.wait_device(0.02)
+    assert _moving(emu), "the transition never drove a motor"
     emu.inject("brownout")
     assert "brownout" in emu.truth()["faults"]  # held in reset
     boot = host.event("LOG", 1.0, since=mark, pred=lambda f: "reset" in f.fields["text"])
@@ -203,7 +229,7 @@ def test_link_drop_starves_the_watchdog_and_clear_restores(emu: Emulator) -> Non
     host = FrameHost(emu)
     host.ready(watchdog_ms=300)
     mark = len(host.frames)
-    host.ok("RUN_GAIT", {"states": [0, 3], "cycles": 0, "dwell_ms": 0})
+    _start_gait(emu, host)
     emu.inject("link_drop", p=1.0, direction="h2d")
     assert host.request("PING", {"token": 1}, device_s=0.2) is None  # nothing gets through
     ev = _fault_event(host, "link_watchdog", 1.0, since=mark)
@@ -240,8 +266,7 @@ def test_link_delay_slows_the_round_trip(emu: Emulator, host: FrameHost) -> None
 def test_disconnect_mid_gait_stops_the_motors_and_the_port_comes_back(emu: Emulator) -> None:
     host = FrameHost(emu, url=emu.symlink)
     host.ready(watchdog_ms=300)
-    host.ok("RUN_GAIT", {"states": [0, 3], "cycles": 0, "dwell_ms": 0})
-    emu.wait_device(0.1)
+    _start_gait(emu, host)
     with ObserverClient(emu.observer) as obs:
         obs.inject("disconnect", s=1.0)
         assert not os.path.lexists(emu.symlink) and "disconnect" in obs.truth()["faults"]
