@@ -66,9 +66,11 @@ What is asserted, and why it is honest:
   not claim it (measured: budget spent, rotate+ 0.80-0.89, rotate- 0.54-0.79, both
   "standing still", said "below the 0.95 asked"); with --epsilon 1 it stops early
   (measured 44-56 learning trials) and the gaits it names are checked to be within
-  epsilon of the fixed run's best on the fixed run's own estimates. (Epsilon 1 is a weak
-  claim here, every midline-s rotation gait is within 0.1 of standing still; --epsilon
-  0.1 spends the budget, measured 0.974 / 0.917.)
+  epsilon of the fixed run's best on the fixed run's own estimates. Every midline-s
+  rotation gait is within 0.1 of standing still (--epsilon 0.1 spends the budget,
+  measured 0.974 / 0.917), so for them that check passes on any answer; translate+x is
+  learned in the same run at --epsilon 2, where gaits worse than the best by more than 2
+  exist (the test checks that they do), so a wrong claim there fails it.
 """
 
 from __future__ import annotations
@@ -126,6 +128,14 @@ def _cost(rewards, task: str, states: list[str]) -> float:
     return float(get_task(task).cost(np.array([j["x"], j["y"], j["theta"]])))
 
 
+def _all_gaits(rewards) -> list[list[str]]:
+    """Every circuit of the transition graph, and standing still ([])."""
+    from host.gaits.circuits import circuits
+
+    cycles = [c for c in circuits(rewards.K).cycles if len(c) > 1]
+    return [[rewards.states[i] for i in c] for c in cycles] + [[]]
+
+
 def _p_best(rewards, task: str, best: list[str], draws: int = 4000) -> float:
     """P(`best` is the best gait) under N(mean, std^2/n) per transition and axis."""
     from host.gaits.circuits import circuits
@@ -163,7 +173,6 @@ def _report(label: str, n_fixed: int, n_adaptive: int, meta: dict) -> str:
 ], ids=["i-shape-translate", "df-nonsymmetric-standing-still"], indirect=["fast_emulator"])
 def test_adaptive_reaches_the_decided_gaits_with_fewer_transitions(fast_emulator, tmp_path,
                                                                    tasks, extra):
-    pytest.importorskip("host.adaptive", reason="host.adaptive (helper F) is not in this build")
     url = fast_emulator.serial_url
     fixed, _ = _learn(url, tmp_path, "fixed", "--rounds", "20")
     gf = _gaits(fixed, tasks)
@@ -191,7 +200,6 @@ def test_adaptive_reaches_the_decided_gaits_with_fewer_transitions(fast_emulator
 
 @pytest.mark.parametrize("fast_emulator", [{"preset": "midline-s"}], indirect=True)
 def test_adaptive_does_not_claim_a_near_tie(fast_emulator, tmp_path):
-    pytest.importorskip("host.adaptive", reason="host.adaptive (helper F) is not in this build")
     tasks = ["rotate+", "rotate-"]
     url = fast_emulator.serial_url
     fixed, _ = _learn(url, tmp_path, "fixed", "--rounds", "20")
@@ -210,16 +218,23 @@ def test_adaptive_does_not_claim_a_near_tie(fast_emulator, tmp_path):
     assert "known with the confidence asked" not in meta["stopped_because"], line
     assert "below the 0.95 asked" in err and "rotate-: " in err
 
-    # with --epsilon the claim is weaker, and it is checked against the fixed run
-    eps = 1.0
-    near, err = _learn(url, tmp_path, "near", "--adaptive", "--tasks", ",".join(tasks),
+    # with --epsilon the claim is weaker, and it is checked against the fixed run. Every
+    # rotation gait is within 0.1 of standing still, so for them any answer passes; the
+    # check bites on translate+x, where some gaits are worse than best - epsilon (checked)
+    eps = 2.0
+    near_tasks = [*tasks, "translate+x"]
+    gf = _gaits(fixed, near_tasks)
+    best_x = _cost(rf, "translate+x", gf["translate+x"])
+    worse = [g for g in _all_gaits(rf) if _cost(rf, "translate+x", g) < best_x - eps]
+    assert worse, f"every translate+x gait is within {eps} of the best: the check cannot fail"
+    near, err = _learn(url, tmp_path, "near", "--adaptive", "--tasks", ",".join(near_tasks),
                        "--epsilon", f"{eps:g}")
     meta = _adaptive(near)
     n_near = _transitions(near)
-    line = _report("midline-s rotate± --epsilon 1", n_fixed, n_near, meta)
+    line = _report(f"midline-s rotate±,translate+x --epsilon {eps:g}", n_fixed, n_near, meta)
     assert meta["confident"], line
-    ga = _gaits(near, tasks)
-    for t in tasks:
+    ga = _gaits(near, near_tasks)
+    for t in near_tasks:
         got, best = _cost(rf, t, ga[t]), _cost(rf, t, gf[t])
         assert got >= best - eps, (t, ga[t], got, gf[t], best)
     assert n_near < n_fixed, line

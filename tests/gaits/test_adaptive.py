@@ -42,7 +42,8 @@ def test_calibrated_on_a_small_case() -> None:
     right, trials = 0, []
     for seed in range(40):
         pol, _ = learn(seed, sigma=1.0, confidence=0.9)
-        assert pol.confidence()["translate+x"] >= 0.9 or pol.trials >= 2000
+        # it stopped because it is confident, not on the budget (never reached here)
+        assert pol.confidence()["translate+x"] >= 0.9 and pol.trials < 2000, pol.trials
         right += pol.best()["translate+x"] == S_I1
         trials.append(pol.trials)
     assert right >= 33  # P(X <= 32 | n=40, p=0.9) < 5%
@@ -55,7 +56,8 @@ def test_epsilon_stops_sooner_with_a_gait_within_epsilon() -> None:
     right, with_eps, without = 0, [], []
     for seed in range(30):
         pol, _ = learn(seed, sigma=2.0, confidence=0.9, epsilon=0.5)
-        assert pol.confidence()["translate+x"] >= 0.9 or pol.trials >= 2000
+        # it stopped because it is confident, not on the budget (never reached here)
+        assert pol.confidence()["translate+x"] >= 0.9 and pol.trials < 2000, pol.trials
         right += pol.best()["translate+x"] == S_I1
         with_eps.append(pol.trials)
         without.append(learn(seed, sigma=2.0, confidence=0.9)[0].trials)

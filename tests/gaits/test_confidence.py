@@ -114,11 +114,24 @@ def test_none_without_std_or_counts_or_with_too_few_trials() -> None:
 
 
 def test_seeded_and_repeatable() -> None:
-    T = _zero()
-    T["Tx"][0, 1] = 0.3
-    r = _rewards(T)
+    """Two equal rewards objects give equal results whatever the global RNG holds; another
+    seed gives other draws (p near 0.3 here: a new seed moves it), within their error."""
+    def fresh() -> Rewards:
+        T = _zero()
+        T["Tx"][0, 1] = 0.3
+        return _rewards(T)
+
     t = get_task("translate+x")
-    assert gait_confidence(r, t, (0, 1)) == gait_confidence(r, t, (0, 1))
+    np.random.seed(1)
+    a = gait_confidence(fresh(), t, (0, 1))
+    np.random.seed(2)
+    b = gait_confidence(fresh(), t, (0, 1))
+    other = gait_confidence(fresh(), t, (0, 1), seed=1)
+    assert a is not None and b is not None and other is not None
+    assert a == b
+    assert 0.15 < a.beats_still < 0.85
+    assert other.beats_still != a.beats_still
+    assert abs(other.beats_still - a.beats_still) < 2 * _binomial_tol(a.beats_still)
 
 
 def _learned(tx: float) -> Rewards:

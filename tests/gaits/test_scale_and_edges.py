@@ -61,8 +61,12 @@ def test_large_hamiltonian_ties() -> None:
     e, b, m = (optimize(r, top=3, method=x) for x in METHODS)
     assert _ranked(b) == _ranked(e) and e.best.states == states
     assert m.optimal and [g.cost for g in m.ranked] == [8e12] * 3
-    assert all(len(g.states) == k for g in m.ranked)
-    assert _ranked(m) == _ranked(e) or m.stats["tie_break_proven"] is False
+    # three distinct Hamiltonian circuits (each state once), the cost proven ...
+    assert all(sorted(g.states) == states for g in m.ranked)
+    assert len({tuple(g.states) for g in m.ranked}) == 3
+    # ... and the order among the 5,040 ties not: the MILP says so (its three are not the
+    # canonical first three, which the enumeration and the branch and bound return)
+    assert m.stats["tie_break_proven"] is False and m.stats["ties_found"] > 3
 
 
 def test_the_scale_is_a_power_of_two_and_only_for_large_values() -> None:

@@ -83,10 +83,6 @@ def _start_api_gait(emulator) -> subprocess.Popen[str]:
 
 def _start_cli_gait(emulator) -> subprocess.Popen[str]:
     """`manduca gait 00,11 --cycles 1000` (the gait command), after a calibration."""
-    from host.cli.main import build_parser
-
-    if "gait" not in build_parser().format_help():
-        pytest.skip("the `manduca gait` command is not in this build")
     with Device.open(emulator.serial_url) as dev:
         dev.calibrate()
     return subprocess.Popen([sys.executable, "-m", "host.cli.main", "gait", "00,11", "--cycles",

@@ -4,11 +4,14 @@ from the CLI), found before any work that grows with the file's claims."""
 from __future__ import annotations
 
 import json
+import math
+import sys
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
-from hypothesis import given
+from hypothesis import example, given
 from hypothesis import strategies as st
 
 from host.errors import UsageError
@@ -105,20 +108,83 @@ json_values = st.recursive(
     max_leaves=12)
 
 
-@given(key=st.sampled_from(["mechanisms", "behaviours", "states", "Tx", "std", "n",
-                            "duration_s", "units", "meta", "format"]),
-       value=json_values)
+def _is_number(x: Any, nonneg: bool = False) -> bool:
+    """A JSON number that is a finite float (an integer beyond 1.8e308 is not)."""
+    if not isinstance(x, int | float) or isinstance(x, bool):
+        return False
+    return abs(x) <= sys.float_info.max and math.isfinite(x) and (x >= 0 or not nonneg)
+
+
+def _is_matrix(v: Any, nonneg: bool = False, whole: bool = False) -> bool:
+    return (isinstance(v, list) and len(v) == 4
+            and all(isinstance(row, list) and len(row) == 4
+                    and all(_is_number(x, nonneg) and (not whole or x == round(x)) for x in row)
+                    for row in v))
+
+
+def _valid(key: str, value: Any) -> bool:
+    """Whether the i-shape file with `key` set to `value` is a good file (DESIGN.md's format,
+    written out independently of host.rewards)."""
+    if key in ("mechanisms", "behaviours"):
+        return isinstance(value, int) and not isinstance(value, bool) and value == 2
+    if key == "states":
+        return isinstance(value, list) and [str(s) for s in value] == ["00", "01", "10", "11"]
+    if key == "Tx":
+        return _is_matrix(value)
+    if key == "std":
+        return value is None or (isinstance(value, dict)
+                                 and all(_is_matrix(value.get(a), nonneg=True)
+                                         for a in ("Tx", "Ty", "Ttheta")))
+    if key in ("n", "duration_s"):
+        return value is None or _is_matrix(value, nonneg=True, whole=key == "n")
+    if key == "units":  # empty: the default units
+        return not value or (isinstance(value, dict) and all(
+            k in ("x", "y", "theta") and isinstance(u, str) for k, u in value.items()))
+    if key == "meta":
+        return not value or isinstance(value, dict)
+    assert key == "format"
+    return value == "manduca.rewards/1"
+
+
+KEYS = ["mechanisms", "behaviours", "states", "Tx", "std", "n", "duration_s", "units", "meta",
+        "format"]
+
+
+@given(key=st.sampled_from(KEYS), value=json_values)
+@example(key="mechanisms", value=2).via("accepted")
+@example(key="units", value={"x": "cm"}).via("accepted")
+@example(key="meta", value={"note": [1, None]}).via("accepted")
+@example(key="std", value=None).via("accepted")
+@example(key="n", value=[[1, 2, 3, 4]] * 4).via("accepted")
+@example(key="n", value=[[1, 2.5, 3, 4]] * 4).via("refused: not whole")
+@example(key="units", value={"x": 5}).via("refused")
 def test_any_value_of_any_key_is_accepted_or_one_line(key: str, value: Any) -> None:
-    d = with_(**{key: value})
-    try:
-        from_dict(json.loads(json.dumps(d)))
-    except UsageError as e:
-        assert "\n" not in e.message and len(e.message) < 300 and e.exit_code == 2
+    """A good file loads, and what it says is what was loaded; a bad one is one short line."""
+    d = json.loads(json.dumps(with_(**{key: value})))
+    if _valid(key, value):
+        r = from_dict(d)
+        again = r.to_dict()
+        assert from_dict(again).to_dict() == again
+        if key == "Tx":
+            assert np.array_equal(r.T["Tx"], np.array(value, dtype=float))
+        if key == "units" and value:
+            assert r.units == value
+    else:
+        with pytest.raises(UsageError) as e:
+            from_dict(d)
+        assert "\n" not in e.value.message and len(e.value.message) < 300
+        assert e.value.exit_code == 2
 
 
 @given(value=json_values)
+@example(value=-2.5).via("accepted")
+@example(value=10**400).via("refused: beyond the float range")
 def test_any_matrix_entry_is_accepted_or_one_line(value: Any) -> None:
-    try:
-        from_dict(json.loads(json.dumps(entry("Ttheta", 2, 1, value))))
-    except UsageError as e:
-        assert "\n" not in e.message and len(e.message) < 300 and e.exit_code == 2
+    d = json.loads(json.dumps(entry("Ttheta", 2, 1, value)))
+    if _is_number(value):
+        assert from_dict(d).T["Ttheta"][2, 1] == value
+    else:
+        with pytest.raises(UsageError) as e:
+            from_dict(d)
+        assert "Ttheta[2][1]" in e.value.message and "\n" not in e.value.message
+        assert len(e.value.message) < 300 and e.value.exit_code == 2

@@ -29,7 +29,6 @@ def test_adaptive_options_refused_before_anything_moves(fake, argv, match, capsy
 
 
 def test_adaptive_run_reports_confidence_gaits_and_trials(fake, tmp_path, capsys):
-    pytest.importorskip("host.adaptive")
     assert main(["learn", "--adaptive", "--tasks", "translate+x", "--pose", "fake",
                  "--name", "a", "--runs-dir", str(tmp_path), "--quiet", "--settle", "0.1"]) == 0
     err = capsys.readouterr().err

@@ -143,7 +143,6 @@ def test_resume_gives_the_policy_every_recorded_sample(tmp_path):
 
 
 def test_with_the_real_policy_on_the_paper_table(tmp_path):
-    pytest.importorskip("host.adaptive")
     dev = FakeDevice(noise=0.3, seed=5)  # S_I1 beats S_I2 by 1 mm per cycle
     run = RunDir.create("real", tmp_path)
     pose = FakePose(dev)

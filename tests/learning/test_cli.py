@@ -85,7 +85,6 @@ def test_pause_on_fault_exits_1_and_keeps_data(fake, capsys, tmp_path):
     (["demo", "--surface", "ice"], "unknown surface preset"),
 ])
 def test_demo_bad_input(argv, match, capsys, tmp_path):
-    pytest.importorskip("hil_sim")
     assert main([*argv, "--runs-dir", str(tmp_path / "runs")]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error: ") and match in err and "hint: " in err

@@ -146,14 +146,34 @@ def test_bad_schema_is_refused_with_the_entry_named(mutate, match: str) -> None:
         parse_schema(raw)
 
 
+@st.composite
+def name_and_payload(draw: st.DrawFn) -> tuple[str, bytes]:
+    """A message name and bytes: any length, or one the message can have (so some decode)."""
+    name = draw(st.sampled_from(sorted(protocol.SCHEMA.messages)))
+    msg = protocol.SCHEMA.messages[name]
+    size = draw(st.integers(0, 250) | st.integers(msg.min_len, msg.max_len))
+    return name, draw(st.binary(min_size=size, max_size=size))
+
+
 @settings(max_examples=500, deadline=None)
-@given(st.sampled_from(sorted(protocol.SCHEMA.messages)), st.binary(max_size=250))
-def test_random_payloads_decode_or_raise_bad_payload(name: str, payload: bytes) -> None:
+@given(name_and_payload())
+def test_random_payloads_decode_or_raise_bad_payload(m: tuple[str, bytes]) -> None:
+    """Whether bytes decode is checked against the schema's sizes: a message of scalars only
+    takes exactly its size (every bit pattern is a value), any other message a length within
+    its min..max; what decodes re-encodes to the same bytes (lossy text/NaN: the same size)."""
+    name, payload = m
+    msg = protocol.SCHEMA.messages[name]
+    fixed = all(f.kind == "scalar" for f in msg.fields)
     try:
         fields = protocol.decode_payload(name, payload)
     except protocol.BadPayload:
+        assert not (fixed and len(payload) == msg.min_len), f"{name}: {payload.hex()} refused"
         return
+    assert msg.min_len <= len(payload) <= msg.max_len
     lossy = any((isinstance(v, str) and "\ufffd" in v) or (isinstance(v, float) and math.isnan(v))
                 for v in fields.values())
-    if not lossy:  # a payload that decodes re-encodes to the same bytes
-        assert protocol.encode_payload(name, fields) == payload
+    again = protocol.encode_payload(name, fields)
+    if lossy:
+        assert len(again) == len(payload)
+    else:  # a payload that decodes re-encodes to the same bytes
+        assert again == payload
