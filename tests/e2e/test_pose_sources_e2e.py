@@ -4,6 +4,7 @@ a CSV live; a person typing what they measured)."""
 
 from __future__ import annotations
 
+import bisect
 import json
 import subprocess
 import threading
@@ -15,10 +16,14 @@ from host.learning.frame import Pose, robot_frame_delta
 from tests.e2e.conftest import manduca
 
 pytestmark = pytest.mark.e2e
+# mm and degrees: the CSV keeps 4 decimals (+-5e-5 mm a coordinate), which moves the centre
+# by as much and the heading by 5e-5 / 175 mm rad (2e-5 deg); measured differences <= 3e-5
+TOL = 1e-3
 
 
-def _tracker(emu, path, stop: threading.Event) -> None:
-    """A Kinovea-like two-point tracker export, written live, stamped with device time."""
+def _tracker(emu, path, stop: threading.Event, truth: list[Pose]) -> None:
+    """A Kinovea-like two-point tracker export, written live, stamped with device time; the
+    truth's own centre and heading at each row go to `truth`."""
     with open(path, "w") as f:
         f.write("# tracker export\nTime (ms);Rear X (mm);Rear Y (mm);Front X (mm);Front Y (mm)\n")
         f.flush()
@@ -31,14 +36,28 @@ def _tracker(emu, path, stop: threading.Event) -> None:
                 row = [t["device_t_s"] * 1000, r["x_mm"], r["y_mm"], fr["x_mm"], fr["y_mm"]]
                 f.write(";".join(f"{v:.4f}".replace(".", ",") for v in row) + "\n")
                 f.flush()
-            time.sleep(0.002)
+                truth.append(Pose(t["x_mm"], t["y_mm"], t["theta_deg"], t["device_t_s"]))
+            time.sleep(0.002)  # a tracker's frame period (wall time); rows carry device time
+
+
+def _truth_at(truth: list[Pose], device_t: float) -> Pose:
+    """The truth's pose at `device_t`, linearly interpolated between the rows around it."""
+    ts = [p.device_t for p in truth]
+    i = bisect.bisect_left(ts, device_t)
+    assert 0 < i < len(ts), f"device time {device_t} outside the tracked {ts[0]}..{ts[-1]}"
+    a, b = truth[i - 1], truth[i]
+    w = (device_t - a.device_t) / (b.device_t - a.device_t)
+    return Pose(*(u + w * (v - u) for u, v in zip((a.x_mm, a.y_mm, a.theta_deg),
+                                                   (b.x_mm, b.y_mm, b.theta_deg), strict=True)),
+                device_t)
 
 
 def test_learn_with_a_live_tracker_csv(fast_emulator, tmp_path):
     emu = fast_emulator
     csv = tmp_path / "track.csv"
     stop = threading.Event()
-    th = threading.Thread(target=_tracker, args=(emu, csv, stop), daemon=True)
+    truth: list[Pose] = []
+    th = threading.Thread(target=_tracker, args=(emu, csv, stop, truth), daemon=True)
     th.start()
     try:
         while not csv.exists() or csv.read_text().count("\n") < 4:
@@ -56,6 +75,10 @@ def test_learn_with_a_live_tracker_csv(fast_emulator, tmp_path):
     # the tracker's two points give the same motion as the truth's centre and heading
     moved = [r for r in learn if abs(r["dx_mm"]) > 0.2]
     assert moved, "some transitions move the robot"
+    for r in learn:
+        want = robot_frame_delta(_truth_at(truth, r["pose0"][3]), _truth_at(truth, r["pose1"][3]))
+        got = (r["dx_mm"], r["dy_mm"], r["dtheta_deg"])
+        assert got == pytest.approx((want.dx_mm, want.dy_mm, want.dtheta_deg), abs=TOL), r
     meta = json.loads((tmp_path / "c" / "meta.json").read_text())
     assert meta["pose"]["layout"] == "points"
 
