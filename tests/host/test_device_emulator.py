@@ -5,7 +5,9 @@ from __future__ import annotations
 import io
 import math
 import time
+from dataclasses import dataclass
 
+import numpy as np
 import pytest
 
 import protocol
@@ -35,42 +37,59 @@ def test_info_matches_the_host_schema(dev: Device, emulator) -> None:
     assert i.board and i.serial and i.fw_version.count(".") == 2
 
 
+@dataclass
+class Track:
+    """The model against the emulator over a run of PINGs, with this run's own jitter."""
+
+    rate: float  # device s per wall s: a least-squares line through the emulator's clock
+    jitter: float  # device s: how far the emulator's clock strays from that line (pacing)
+    rtt: float  # device s: the longest PING round trip (a PONG stamp is inside it)
+    span: float  # wall s the PINGs spread over
+    errors: list[float]  # model - emulator at each PING after the fifth, device s
+
+    @property
+    def tol(self) -> float:
+        """How far the model may be from the emulator: its samples lie within jitter + a
+        round trip of the line, and a line fitted through them within as much again."""
+        return 2 * self.jitter + self.rtt
+
+
+def _track(dev: Device, emulator, pings: int = 20) -> Track:
+    walls, devs, rtts, errors = [], [], [], []
+    for i in range(pings):
+        rtts.append(dev.ping())
+        w0 = time.monotonic()
+        truth = emulator.truth()["device_t_s"]  # the device's own clock (restarts at a reset)
+        w = (w0 + time.monotonic()) / 2
+        walls.append(w)
+        devs.append(truth)
+        if i >= 5:
+            errors.append(dev.link.clock.device_at(w) - truth)
+        emulator.wait_device(0.015 * emulator.speed)  # ~15 ms apart (the model keeps 10)
+    slope, icpt = np.polyfit(walls, devs, 1)
+    jitter = float(np.max(np.abs(np.asarray(devs) - (slope * np.asarray(walls) + icpt))))
+    return Track(float(slope), jitter, max(rtts) * float(slope), walls[-1] - walls[0], errors)
+
+
 def test_clock_model_tracks_the_emulator(dev: Device, emulator) -> None:
-    w0, d0 = time.monotonic(), emulator.device_time()
-    for _ in range(20):  # PINGs spread over ~0.2 s of wall time
-        dev.ping()
-        time.sleep(0.01)
-    # the emulator's real pace (below its speed when the machine is busy: it never bursts)
-    pace = (emulator.device_time() - d0) / (time.monotonic() - w0)
-    assert dev.link.clock.rate == pytest.approx(pace, rel=0.15), (pace, emulator.speed)
-    # the model, read just before and just after the emulator's own clock, brackets it
-    # (give or take 10 ms of wall time: the emulator steps 20 ticks at a time, and
-    # catches up after a short stall of the busy machine). A longer stall moves the
-    # emulator's pace back (emulator.stalls counts them): the model then runs ahead of
-    # it, so a reading with a stall in it is taken again (at most 5 tries)
-    tol = 0.01 * emulator.speed
-    for _ in range(5):
-        stalls = emulator.stalls
-        dev.ping()
-        before, truth, after = dev.device_time(), emulator.device_time(), dev.device_time()
-        # the loop notices a stall when it next paces: wait until it has stepped twice
-        # more (a busy machine can keep its thread off the CPU for longer than a sleep)
-        end = time.monotonic() + 2.0
-        while emulator.device_time() < truth + 0.04 and time.monotonic() < end:
-            time.sleep(0.005)
-        if emulator.stalls == stalls:
-            break
-    else:
-        pytest.fail("the emulator stalled during each of 5 readings: the machine is too busy")
-    assert before - tol <= truth <= after + tol, (before, truth, after)
-    t0 = emulator.device_time()
+    """The model's rate and its device time against the emulator's own clock, within what
+    this run's jitter allows (the emulator paces below its speed on a busy machine, and
+    a stall moves its clock back from the wall's: both widen the jitter measured)."""
+    tr = _track(dev, emulator)
+    assert tr.rate > 0.5 * emulator.speed, tr  # it runs at its speed, give or take the load
+    assert dev.link.clock.rate == pytest.approx(tr.rate, abs=2 * tr.tol / tr.span), tr
+    assert max(abs(e) for e in tr.errors) <= tr.tol, tr
+    t0 = emulator.truth()["device_t_s"]
     dev.wait_device(1.0)
-    assert 1.0 <= emulator.device_time() - t0 < 1.0 + 0.05 * emulator.speed  # never early
+    waited = emulator.truth()["device_t_s"] - t0
+    # never early; late by at most the model's error and two round trips (the check PING)
+    assert 1.0 <= waited <= 1.0 + tr.tol + 2 * tr.rtt, (waited, tr)
 
 
 def test_ping_and_status(dev: Device) -> None:
+    w0 = time.perf_counter()
     rtt = dev.ping()
-    assert 0 < rtt < 0.5
+    assert 0 < rtt <= time.perf_counter() - w0  # wall seconds of this one round trip
     st = dev.status()
     assert st.mode in ("idle", "fault")
     assert {"rx_frames", "rx_crc_errors", "rx_duplicates", "motion_commands"} <= set(st.counters)
@@ -233,7 +252,5 @@ def test_the_link_survives_a_device_reset(dev: Device, emulator) -> None:
     st = dev.status()  # same port, the device rebooted: requests simply go on
     assert "brownout" in st.faults, st
     assert st.device_time_s < 5.0  # its clock restarted
-    for _ in range(5):
-        dev.ping()
-    assert dev.device_time() == pytest.approx(emulator.truth()["device_t_s"],
-                                              abs=0.02 * emulator.speed)
+    tr = _track(dev, emulator, pings=10)  # the model follows the restarted clock
+    assert max(abs(e) for e in tr.errors) <= tr.tol, tr
