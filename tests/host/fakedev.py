@@ -49,6 +49,7 @@ class FakeDevice:
         self._busy_until_us = 0  # STATUS says "transition" until then
         self.duplicate_names: list[str] = []  # the request of each duplicate, in order
         self.received: list[str] = []
+        self.received_us: list[tuple[str, int]] = []  # each frame with its device time
         self._stop = threading.Event()
         self._unplugged = False
         self._n_out = 0
@@ -84,6 +85,10 @@ class FakeDevice:
 
     def device_us(self) -> int:
         return int((time.monotonic() - self._t0) * self.speed * 1e6)
+
+    def device_s_at(self, host_s: float) -> float:
+        """This device's clock at a host monotonic time (its truth, for the clock model)."""
+        return (host_s - self._t0) * self.speed
 
     @property
     def duplicates(self) -> int:
@@ -129,6 +134,7 @@ class FakeDevice:
                     continue
                 for f in self._dec.feed(data):
                     self.received.append(f.name)
+                    self.received_us.append((f.name, self.device_us()))
                     self.seqs.append((f.name, f.seq))
                     if self.answer:
                         self._handle(f)

@@ -12,6 +12,7 @@ import random
 import threading
 import time
 
+import numpy as np
 import pytest
 
 import protocol
@@ -153,21 +154,44 @@ def test_trace_prints_every_frame_in_hex_and_decoded() -> None:
     assert "dev" in line and "token" in line and line.rstrip().endswith("00")
 
 
-def test_heartbeat_follows_device_time() -> None:
+def _jitter(dev: Device, fd: FakeDevice) -> tuple[float, float]:
+    """This run's jitter: (err, rate_tol). err is the largest error of the clock model's
+    samples against the fake's own clock, device s (the host stamps a PONG at the middle of
+    its round trip); rate_tol what err allows the least-squares slope through them
+    (err x sum |h - mean| / sum (h - mean)^2), doubled for the model's outlier cut."""
+    s = list(dev.link.clock._samples)
+    err = max(abs(x.device_s - fd.device_s_at(x.host_s)) for x in s)
+    h = np.array([x.host_s for x in s])
+    d = h - h.mean()
+    return err, 2 * err * float(np.abs(d).sum() / (d ** 2).sum())
+
+
+@pytest.mark.parametrize("speed", [1.0, 20.0])
+def test_heartbeat_follows_device_time(speed: float) -> None:
     """Once the clock has a window of samples (the heartbeat thread's clock PINGs, every
-    0.5 s): right after the handshake its few samples span milliseconds, and a loaded
-    machine's scheduling jitter moved the rate by 20 % (0.12 s here; still 4 heartbeats
-    per watchdog window)."""
-    with FakeDevice(speed=1.0) as fd, Device.open(fd.path) as dev:
-        time.sleep(0.6)
-        assert dev.link.heartbeat_period() == pytest.approx(0.1, rel=0.1)
-        n = fd.received.count("HEARTBEAT")
-        time.sleep(0.45)
-        assert 3 <= fd.received.count("HEARTBEAT") - n <= 6
-    with FakeDevice(speed=20.0) as fd, Device.open(fd.path) as dev:
-        time.sleep(0.6)
-        assert dev.link.clock.rate == pytest.approx(20.0, rel=0.1)
-        assert dev.link.heartbeat_period() == pytest.approx(0.005, rel=0.15)
+    0.5 s), the rate is the fake's within this run's jitter, the heartbeat period is a
+    fifth of the 0.5 s watchdog in device time at that rate, and the heartbeats keep the
+    watchdog fed without coming faster than the period (counted in the fake's time)."""
+    with FakeDevice(speed=speed) as fd, Device.open(fd.path) as dev:
+        dev.wait_device(0.6 * speed)
+        rate = dev.link.clock.rate
+        err, rate_tol = _jitter(dev, fd)
+        assert rate == pytest.approx(speed, abs=rate_tol), (rate, err)
+        assert dev.link.heartbeat_period() == pytest.approx(0.1 / rate, rel=1e-9)
+        mark = len(fd.received_us)
+        dev.wait_device(1.0 * speed)
+        frames = fd.received_us[mark:]
+    beats = [t / 1e6 for name, t in frames if name == "HEARTBEAT"]
+    gaps = np.diff([t / 1e6 for _, t in frames])
+    assert len(beats) >= 2
+    # never faster than the period: a heartbeat goes once `period` of host time passed
+    # since the last frame sent (0.1 x speed / rate device s); each arrives up to err (the
+    # jitter of a PONG's half round trip) early or late, and the median spacing is robust
+    # to the odd late stamp of a busy machine
+    spacing = 0.1 * speed / rate - 2 * err
+    assert float(np.median(np.diff(beats))) >= spacing, (np.diff(beats), spacing)
+    if speed == 1.0:  # the watchdog (0.5 device s) always fed; at 20x it is 25 ms of wall
+        assert gaps.max() < 0.5, gaps.max()
 
 
 def test_event_queue_overflow_is_counted_not_silent() -> None:
