@@ -7,6 +7,8 @@ import os
 import signal
 import sys
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 
@@ -108,16 +110,47 @@ def launcher(pool: Pool, delay: float, value: object, log: list[int], n: int):
     return launch
 
 
+def _after_gate(gate: Path | None, value: object) -> object:
+    """In the child: block until the parent opens `gate` (a FIFO) for writing, then answer."""
+    if gate is not None:
+        with open(gate, "rb"):
+            pass
+    return value
+
+
 @pytest.mark.parametrize("workers", [1, 2])
-def test_first_decisive_goes_by_the_order_not_by_who_finishes_first(workers: int) -> None:
+def test_first_decisive_goes_by_the_order_not_by_who_finishes_first(workers: int,
+                                                                     tmp_path: Path) -> None:
     """Question 1 answers yes before question 0 answers no: the answer is question 1's,
-    nothing after it is asked, and when question 0 also says yes, question 0 wins."""
+    nothing after it is asked, and when question 0 also says yes, question 0 wins. With two
+    workers question 0's child answers only once the parent has read question 1's answer
+    (it waits on a FIFO that the parent opens then): an order, not a race of sleeps."""
     for first_yes, expect in ((False, 1), (True, 0)):
         log: list[int] = []
+        launched: list[tuple[object, int]] = []
+        gate = tmp_path / f"gate-{first_yes}"
+        os.mkfifo(gate)
+
+        def answer(t, gate=gate, launched=launched):  # noqa: ANN001 - a Task
+            n = next(i for task, i in launched if task is t)
+            if n == 1 and workers == 2:
+                os.close(os.open(gate, os.O_WRONLY))  # question 0's child may answer now
+            return t.result()
+
         with Pool(workers) as pool:
-            qs = [launcher(pool, 0.4, first_yes, log, 0), launcher(pool, 0.0, True, log, 1),
-                  launcher(pool, 0.0, True, log, 2), launcher(pool, 0.0, True, log, 3)]
-            assert first_decisive(pool, qs, bool) == (expect, True)
+            def launch(n: int, value: object, wait: bool = False, pool: Pool = pool,
+                       log: list[int] = log, launched: list = launched,
+                       gate: Path = gate) -> Callable[[], object]:
+                def go():
+                    log.append(n)
+                    g = gate if wait and workers == 2 else None
+                    task = pool.submit(lambda: _after_gate(g, value))
+                    launched.append((task, n))
+                    return task
+                return go
+            qs = [launch(0, first_yes, wait=True), launch(1, True), launch(2, True),
+                  launch(3, True)]
+            assert first_decisive(pool, qs, bool, answer) == (expect, True)
         assert log == ([0, 1] if expect == 1 or workers == 2 else [0])
 
 

@@ -130,15 +130,20 @@ def test_disconnect_and_reconnect(loopback_lib: str) -> None:
     with Emulator(speed=5, library=loopback_lib) as emu:
         old = emu.serial_url
         port = serial.serial_for_url(old, timeout=0.2)
-        emu.inject("disconnect", s=0.5)
-        assert not os.path.lexists(emu.symlink)
-        assert "disconnect" in emu.truth()["faults"]
-        assert discover()[0].connected is False
-        with pytest.raises(serial.SerialException):
-            for _ in range(10):
-                port.write(b"x")
-                port.read(1)
-        port.close()
+        # the runner held: device time stands still while the unplugged port is checked,
+        # so the 0.5 device s (0.1 s of wall time at 5x) cannot end before the checks do
+        with emu._runner.lock:
+            t0 = emu.device_time()
+            emu.inject("disconnect", s=0.5)
+            assert not os.path.lexists(emu.symlink)
+            assert "disconnect" in emu.truth()["faults"]
+            assert discover()[0].connected is False
+            with pytest.raises(serial.SerialException):
+                for _ in range(10):
+                    port.write(b"x")
+                    port.read(1)
+            port.close()
+            assert emu.device_time() == t0
         emu.wait_device(0.6)
         assert os.path.realpath(emu.symlink) == emu.serial_url  # a new pty (number may repeat)
         assert discover()[0].serial == emu.serial_url and discover()[0].connected
