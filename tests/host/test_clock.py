@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import time
-
 import pytest
 
 from host.clock import U32, DeviceClock, unwrap
@@ -53,16 +51,34 @@ def test_device_reset_restarts_the_fit() -> None:
     assert c.samples == 1 and not c.rate_known
 
 
-def test_wait_device_uses_the_measured_rate() -> None:
+class _FakeTime:
+    """time.monotonic / time.sleep on a clock of its own: sleeping moves it, nothing else."""
+
+    def __init__(self, now: float) -> None:
+        self.now = now
+        self.sleeps: list[float] = []
+
+    def monotonic(self) -> float:
+        return self.now
+
+    def sleep(self, seconds: float) -> None:
+        self.sleeps.append(seconds)
+        self.now += seconds
+
+
+def test_wait_device_uses_the_measured_rate(monkeypatch: pytest.MonkeyPatch) -> None:
+    fake = _FakeTime(1000.0)
+    monkeypatch.setattr("host.clock.time", fake)
     c = DeviceClock()
-    t0 = time.monotonic()
-    for i in range(3):  # a device running 50x faster than wall time
-        h = t0 - 0.04 + i * 0.02
-        c.observe(h, 50.0 * (h - t0))
-    start = time.monotonic()
-    c.wait_device(2.0)  # 2 device seconds = 40 ms of wall time
-    took = time.monotonic() - start
-    assert 0.03 <= took < 0.5
+    for i in range(3):  # a device running 50x faster than host time
+        h = fake.now - 0.04 + i * 0.02
+        c.observe(h, 50.0 * (h - 1000.0))
+    assert c.rate == pytest.approx(50.0)
+    start = fake.now
+    c.wait_device(2.0)  # 2 device seconds = 40 ms of host time at 50x
+    assert fake.now - start == pytest.approx(0.04, abs=1e-9)
+    assert all(s <= 0.05 for s in fake.sleeps)  # in steps of at most poll_s, re-reading
+    assert c.now() >= 2.0  # never early
 
 
 class _AheadClock:
