@@ -23,14 +23,15 @@ ARM_CC      := arm-none-eabi-gcc
 TEST_C_TARGETS :=
 BENCH_PREREQS  :=
 
-.PHONY: help venv sys-deps test test-c test-py lint demo bench proto firmware flash sim host-native \
-        qemu-smoke fuzz clean
+.PHONY: help venv sys-deps test test-c test-py test-stress lint demo bench proto firmware flash sim \
+        host-native qemu-smoke fuzz clean
 
 help:
 	@echo "manduca - make targets"
 	@echo "  make demo        learn, optimise and run gaits on the emulator; writes runs/demo-*/"
 	@echo "  make test        every test, Python and C (installs what it needs)"
 	@echo "                   pytest runs on every core (up to 4); PYTEST_JOBS=0 for one process"
+	@echo "  make test-stress make test 3 times in a row with every core kept busy (STRESS_RUNS=3)"
 	@echo "  make firmware    cross-build the STM32F411 image and check the size budget"
 	@echo "  make flash       flash the Nucleo-F411RE (PROBE=openocd|st-flash)"
 	@echo "  make sim         build the emulator's shared library"
@@ -88,7 +89,17 @@ test-c: $(TEST_C_TARGETS)
 PYTEST_JOBS ?= auto
 test-py: $(STAMP) sim host-native
 	@rc=0; $(VENV)/bin/ruff check . || rc=1; \
-	$(VENV)/bin/pytest -q -n $(PYTEST_JOBS) --maxprocesses=4 --dist worksteal || rc=1; exit $$rc
+	$(VENV)/bin/pytest -q -n $(PYTEST_JOBS) --maxprocesses=4 --dist worksteal $(PYTEST_ARGS) || rc=1; \
+	exit $$rc
+
+# `make test` STRESS_RUNS times under a CPU hog on every core (tests/tools/stress.sh); its
+# result goes to build/test-stress/result.json, which `make bench` reports. A subset:
+# make test-stress STRESS_RUNS=1 STRESS_TARGET=test-py PYTEST_ARGS=tests/host/test_clock.py
+STRESS_RUNS   ?= 3
+STRESS_TARGET ?= test
+test-stress: $(STAMP) $(SYS_STAMP)
+	@$(SHELL) tests/tools/stress.sh $(BUILD)/test-stress $(STRESS_RUNS) $(STRESS_TARGET) \
+	  $(if $(PYTEST_ARGS),PYTEST_ARGS='$(PYTEST_ARGS)')
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .

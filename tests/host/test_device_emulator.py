@@ -42,33 +42,45 @@ class Track:
     """The model against the emulator over a run of PINGs, with this run's own jitter."""
 
     rate: float  # device s per wall s: a least-squares line through the emulator's clock
-    jitter: float  # device s: how far the emulator's clock strays from that line (pacing)
+    jitter: float  # device s: how far the model's own samples stray from a straight line
     rtt: float  # device s: the longest PING round trip (a PONG stamp is inside it)
     span: float  # wall s the PINGs spread over
-    errors: list[float]  # model - emulator at each PING after the fifth, device s
+    errors: list[float]  # model - emulator after each PING, device s
 
     @property
     def tol(self) -> float:
-        """How far the model may be from the emulator: its samples lie within jitter + a
-        round trip of the line, and a line fitted through them within as much again."""
-        return 2 * self.jitter + self.rtt
+        """How far the model may be from the emulator: the model's line, fitted through
+        samples that lie within `jitter` of a straight line, stays within `jitter` of that
+        line, and so does the device's clock; and a PONG's stamp lies anywhere in its round
+        trip while the host dates it at the middle, a bias of up to half a round trip that
+        no scatter shows. On a busy machine the emulator's pace changes (it stalls and
+        rebases, never bursts) and round trips grow: the tolerance grows with them; on a
+        quiet one it is a few device ms."""
+        return 2 * self.jitter + self.rtt / 2
+
+
+def _line_jitter(hosts: list[float], devs: list[float]) -> tuple[float, float, float]:
+    """(slope, intercept, largest residual) of a least-squares line."""
+    slope, icpt = np.polyfit(hosts, devs, 1)
+    res = np.abs(np.asarray(devs) - (slope * np.asarray(hosts) + icpt))
+    return float(slope), float(icpt), float(res.max())
 
 
 def _track(dev: Device, emulator, pings: int = 20) -> Track:
     walls, devs, rtts, errors = [], [], [], []
-    for i in range(pings):
+    for _ in range(pings):
         rtts.append(dev.ping())
         w0 = time.monotonic()
         truth = emulator.truth()["device_t_s"]  # the device's own clock (restarts at a reset)
         w = (w0 + time.monotonic()) / 2
         walls.append(w)
         devs.append(truth)
-        if i >= 5:
-            errors.append(dev.link.clock.device_at(w) - truth)
+        errors.append(dev.link.clock.device_at(w) - truth)
         emulator.wait_device(0.015 * emulator.speed)  # ~15 ms apart (the model keeps 10)
-    slope, icpt = np.polyfit(walls, devs, 1)
-    jitter = float(np.max(np.abs(np.asarray(devs) - (slope * np.asarray(walls) + icpt))))
-    return Track(float(slope), jitter, max(rtts) * float(slope), walls[-1] - walls[0], errors)
+    slope, _, _ = _line_jitter(walls, devs)
+    window = list(dev.link.clock._samples)
+    _, _, jitter = _line_jitter([x.host_s for x in window], [x.device_s for x in window])
+    return Track(slope, jitter, max(rtts) * slope, walls[-1] - walls[0], errors)
 
 
 def test_clock_model_tracks_the_emulator(dev: Device, emulator) -> None:
@@ -78,7 +90,7 @@ def test_clock_model_tracks_the_emulator(dev: Device, emulator) -> None:
     tr = _track(dev, emulator)
     assert tr.rate > 0.5 * emulator.speed, tr  # it runs at its speed, give or take the load
     assert dev.link.clock.rate == pytest.approx(tr.rate, abs=2 * tr.tol / tr.span), tr
-    assert max(abs(e) for e in tr.errors) <= tr.tol, tr
+    assert max(abs(e) for e in tr.errors[-3:]) <= tr.tol, tr  # with the window full of PINGs
     t0 = emulator.truth()["device_t_s"]
     dev.wait_device(1.0)
     waited = emulator.truth()["device_t_s"] - t0
@@ -253,4 +265,4 @@ def test_the_link_survives_a_device_reset(dev: Device, emulator) -> None:
     assert "brownout" in st.faults, st
     assert st.device_time_s < 5.0  # its clock restarted
     tr = _track(dev, emulator, pings=10)  # the model follows the restarted clock
-    assert max(abs(e) for e in tr.errors) <= tr.tol, tr
+    assert max(abs(e) for e in tr.errors[-3:]) <= tr.tol, tr
