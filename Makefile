@@ -107,7 +107,13 @@ lint: $(STAMP)
 demo: $(STAMP) sim host-native
 	$(VENV)/bin/manduca demo
 
-bench: $(STAMP) $(SYS_STAMP) sim host-native $(BENCH_PREREQS)
+# the bench extra (anchors measured in the same run: pymavlink)
+BENCH_STAMP := $(VENV)/.bench-installed
+$(BENCH_STAMP): pyproject.toml $(STAMP)
+	$(PIP) install -q -e '.[dev,bench]'
+	@touch $@
+
+bench: $(STAMP) $(BENCH_STAMP) $(SYS_STAMP) sim host-native $(BENCH_PREREQS)
 	$(PY) -m tests.bench
 
 clean:

@@ -5,7 +5,8 @@
   branch and bound (host.gaits.bnb, what ``auto`` runs) next to the MILP and a
   straightforward rooted-MTZ model in HiGHS, all measured here in this run, the MILP
   above K = 16 also with one worker (no second core for its side-by-side questions);
-  the two exact methods must return the same gait;
+  the two exact methods must return the same gait (both proven, or `make bench` fails);
+  a speed goal missed is marked MISSED in its row;
 * --top 5 at K = 32 and 64, branch and bound against the MILP;
 * real-valued rewards like learned means (the M-limb generator) at K = 32 and 64: the
   branch and bound, the MILP with and without the non-integral levels;
@@ -29,6 +30,7 @@ from host.gaits.circuits import circuits
 from host.gaits.objective import Objective, build_problem
 from host.gaits.tasks import TASKS
 from host.synthetic import limb_rewards, random_rewards
+from tests.bench.checks import check, goal
 
 BASELINE_LIMIT = {16: 30.0, 32: 45.0, 64: 60.0}
 
@@ -66,10 +68,12 @@ def _enumeration_rows() -> list[tuple[str, str, str]]:
         cold, res = _timed(lambda r=r: optimize(r, "translate+x", method="enumerate"))
         warm, _ = _timed(lambda r=r: optimize(r, "translate+x", method="enumerate"), 5)
         plain, best = _timed(lambda r=r: _networkx_loop(r), 3 if k == 4 else 1)
-        assert abs(best - max(res.best.cost, 0.0)) < 1e-9
+        bad = check(abs(best - max(res.best.cost, 0.0)) < 1e-9,
+                    f"K={k}: enumerate's cost {res.best.cost:g}, networkx loop's {best:g}")
         rows.append((f"optimize K={k} translate+x (enumerate)",
                      f"{warm * 1e3:.2f} ms warm, {cold * 1e3:.1f} ms cold",
-                     f"networkx simple_cycles + Python scoring loop: {plain * 1e3:.1f} ms"))
+                     f"networkx simple_cycles + Python scoring loop, measured here: "
+                     f"{plain * 1e3:.1f} ms{bad}"))
     return rows
 
 
@@ -167,11 +171,16 @@ def _milp_rows() -> list[tuple[str, str, str]]:
                 with one_worker():
                     t1, res1 = _timed(lambda r=r: optimize(r, "translate+x", top=1,
                                                            method="milp", time_limit=300))
-                assert res1.best.states == res.best.states
+                base += check(res1.best.states == res.best.states or not res1.optimal,
+                              f"K={k} seed {seed}: the MILP with one worker gave "
+                              f"{res1.best.states}, with two {res.best.states}")
                 base += (f"; one worker (MANDUCA_SOLVE_WORKERS=1): {t1:.2f} s, phase one "
                          f"narrowed: {res1.stats.get('narrowing', 'none')}")
             agree = "the same gait" if rb.best.indices == res.best.indices or not \
                 (rb.optimal and res.optimal) else "A DIFFERENT GAIT"
+            agree += check(agree == "the same gait",
+                           f"K={k} seed {seed}: branch and bound {rb.best.states}, MILP "
+                           f"{res.best.states}, both proven")
             state = "proven optimal" if rb.optimal else f"gap {rb.gap}"
             mstate = "proven" if res.optimal else f"gap {res.gap}"
             best = f"min of {repeat}" if repeat > 1 else "one run"
@@ -181,7 +190,9 @@ def _milp_rows() -> list[tuple[str, str, str]]:
                          f"{rb.stats.get('nodes', 0):,} nodes, {rb.stats.get('searches')} "
                          f"searches; cost {rb.best.cost:g}, {len(rb.best.states)} states",
                          f"MILP {m_time:.2f} s ({mstate}, the cost at "
-                         f"{m_cost:.2f} s, {agree}); {base}; goal {GOAL_S[k]:g} s"))
+                         f"{m_cost:.2f} s, {agree}); {base}; "
+                         + goal(rb.optimal and b_time <= GOAL_S[k],
+                                f"goal {GOAL_S[k]:g} s proven (branch and bound)")))
     return rows
 
 
@@ -202,6 +213,8 @@ def _top_rows() -> list[tuple[str, str, str]]:
             same = [g.indices for g in rm.ranked] == [g.indices for g in rb.ranked]
             other += (f"; MILP --top 5: {tm:.2f} s (x{tm / t:.0f}), "
                       f"{'the same five' if same else 'OTHER GAITS'}")
+            other += check(same or not (rb.optimal and rm.optimal),
+                           f"K={r.K} seed {seed} --top 5: the exact methods ranked other gaits")
         rows.append((f"bnb K={r.K} seed {seed} --top 5",
                      f"{t:.2f} s, {'proven' if rb.optimal else 'not proven'}, costs "
                      f"{', '.join(f'{g.cost:g}' for g in rb.ranked)}", other))
@@ -221,21 +234,27 @@ def _real_rows() -> list[tuple[str, str, str]]:
                                              time_limit=300))
         t, res = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
                                              time_limit=300))
-        assert rb.best.indices == res.best.indices or not (rb.optimal and res.optimal)
+        bad = check(rb.best.indices == res.best.indices or not (rb.optimal and res.optimal),
+                    f"K={r.K} M-limb seed {seed}: branch and bound {rb.best.states}, MILP "
+                    f"{res.best.states}, both proven")
         narrowing.REAL_LEVELS = False
         try:
             tp, plain = _timed(lambda r=r: optimize(r, "translate+x", top=1, method="milp",
                                                     time_limit=300))
         finally:
             narrowing.REAL_LEVELS = True
-        assert plain.best.states == res.best.states
+        bad += check(plain.best.states == res.best.states or not plain.optimal,
+                     f"K={r.K} M-limb seed {seed}: the MILP without the levels gave "
+                     f"{plain.best.states}, with them {res.best.states}")
         state = "proven optimal" if res.optimal else f"gap {res.gap}"
         rows.append((f"exact K={r.K} seed {seed} M-limb real-valued translate+x",
                      f"branch and bound {tb:.2f} s, "
                      f"{'proven optimal' if rb.optimal else 'not proven'}, cost "
                      f"{rb.best.cost:.6g}",
                      f"MILP {t:.2f} s ({state}, {res.stats.get('level_solves', 0)} level "
-                     f"solves), without the levels: {tp:.2f} s; goal {GOAL_S[r.K]:g} s"))
+                     f"solves), without the levels: {tp:.2f} s; "
+                     + goal(rb.optimal and tb <= GOAL_S[r.K],
+                            f"goal {GOAL_S[r.K]:g} s proven (branch and bound)") + bad))
         if r.K == 64 and seed == 0:  # the CLI's default --top 5 (auto: bnb)
             tb5, rb5 = _timed(lambda r=r: optimize(r, "translate+x", top=5, method="bnb",
                                                    time_limit=600))
@@ -247,7 +266,10 @@ def _real_rows() -> list[tuple[str, str, str]]:
                          f"{'' if rb5.optimal else ' (not proven)'}",
                          f"MILP --top 5: {t5:.2f} s{'' if res5.optimal else ' (not proven)'}, "
                          f"{'the same five' if same else 'OTHER GAITS'}; bnb --top 1: "
-                         f"{tb:.2f} s"))
+                         f"{tb:.2f} s"
+                         + check(same or not (rb5.optimal and res5.optimal),
+                                 "K=64 M-limb seed 0 --top 5: the exact methods ranked "
+                                 "other gaits")))
     return rows
 
 
@@ -265,13 +287,15 @@ def _risk_rows() -> list[tuple[str, str, str]]:
         tm, ml = _timed(lambda r=r, kw=kw: optimize(r, "translate+x", top=1, method="milp",
                                                     time_limit=300, **kw))
         same = abs(b.best.cost - ml.best.cost) <= 1e-7 * max(1.0, abs(b.best.cost))
-        assert same or not (b.optimal and ml.optimal), (m, seed, kw)
+        bad = check(same or not (b.optimal and ml.optimal),
+                    f"K={2 ** m} seed {seed} {kw}: branch and bound {b.best.cost:.9g}, MILP "
+                    f"{ml.best.cost:.9g}, both proven")
         opt = " ".join(f"--{k.replace('_', '-')} {v:g}" for k, v in kw.items())
         rows.append((f"K={2 ** m} seed {seed} random [-10,10] {opt}, bnb",
                      f"{tb:.2f} s, {'proven optimal' if b.optimal else 'not proven'}, "
                      f"value {b.best.cost:.6g} (std {b.best.std:.3g})",
                      f"MILP: {tm:.2f} s{'' if ml.optimal else ' (not proven)'} "
-                     f"(x{tm / tb:.1f}), {'the same value' if same else 'ANOTHER VALUE'}"))
+                     f"(x{tm / tb:.1f}), {'the same value' if same else 'ANOTHER VALUE'}{bad}"))
     r = random_rewards(6, 2, seed=0, with_std=True)
     tb, b = _timed(lambda: optimize(r, "translate+x", top=1, method="bnb", risk=1.0,
                                     time_limit=300))
@@ -306,6 +330,11 @@ def _per_second_rows() -> list[tuple[str, str, str]]:
         state = "proven optimal" if res.optimal else f"gap {res.gap}"
         same = "same gait" if base.best.states == res.best.states else "A DIFFERENT GAIT"
         agree = "the same gait" if rn.best.states == res.best.states else "A DIFFERENT GAIT"
+        agree += check(rn.best.states == res.best.states or not (rn.optimal and res.optimal),
+                       f"K={r.K} seed {seed} --per-second: branch and bound {rn.best.states}, "
+                       f"MILP {res.best.states}, both proven")
+        same += check(base.best.states == res.best.states or not (base.optimal and res.optimal),
+                      f"K={r.K} seed {seed} --per-second: the MILP's two starts disagree")
         rows.append((f"exact K={r.K} seed {seed} random [-10,10] --per-second",
                      f"branch and bound {tn:.2f} s, "
                      f"{'proven optimal' if rn.optimal else 'not proven'}, "

@@ -15,6 +15,8 @@ from pathlib import Path
 import protocol
 from host.device import Device
 from host.link import Link
+from tests.bench.bench_protocol import pymavlink_figure
+from tests.bench.checks import check
 
 Figure = tuple[str, str, str]
 
@@ -126,11 +128,12 @@ def decode_figures(n: int = 20000) -> list[Figure]:
     for i in range(0, len(wire), chunk):
         link._feed(wire[i:i + chunk])
     dt = time.perf_counter() - t0
-    assert len(sub) == n, (len(sub), link.counters)
+    check(len(sub) == n, f"the link queued {len(sub)} of {n} TELEMETRY frames "
+                         f"({link.counters})")
     return [("host decode throughput (TELEMETRY, 2 mechanisms, through the link's reader path: "
              "decode + clock + gap count + queue)",
              f"{n / dt:,.0f} frames/s ({len(wire) / dt / 1e6:.2f} MB/s)",
-             "1 kHz telemetry needs 1,000 frames/s; pymavlink parses ~100k packets/s")]
+             f"1 kHz telemetry needs 1,000 frames/s; {pymavlink_figure()}")]
 
 
 def run() -> list[Figure]:

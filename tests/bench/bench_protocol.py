@@ -13,6 +13,7 @@ from pathlib import Path
 from typing import Any
 
 import protocol
+from tests.bench.checks import check
 
 ROOT = Path(__file__).resolve().parents[2]
 BENCH = ROOT / "build" / "protocol" / "bench_decode"
@@ -23,7 +24,38 @@ TELEMETRY: dict[str, Any] = {"t_us": 4_000_000, "stream_seq": 513, "state": 2, "
      "current_ma": 310},
     {"psi_cdeg": -455, "behaviour": 0, "target": 0, "duty_permille": -1000, "encoder": -42,
      "current_ma": 0}]}
-PYMAVLINK = "pymavlink parser: about 100k packets/s (quoted, not measured here)"
+
+
+def pymavlink_rate(n: int = 20_000) -> tuple[float, str] | None:
+    """pymavlink's MAVLink v2 parser on n ATTITUDE frames (28 B payload, 40 B on the wire),
+    fed in 4 kB chunks like our StreamDecoder: (frames/s, best of 3), or None without the
+    bench extra. Every frame must come out (a check: make bench fails otherwise)."""
+    try:
+        from pymavlink.dialects.v20 import common as mavlink2
+    except ImportError:
+        return None
+    tx = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    wire = b"".join(tx.attitude_encode(i, 0.1, 0.2, 0.3, 0.01, 0.02, 0.03).pack(tx)
+                    for i in range(n))
+    best = float("inf")
+    for _ in range(3):
+        rx = mavlink2.MAVLink(None)
+        got = 0
+        t0 = time.perf_counter()
+        for k in range(0, len(wire), 4096):
+            got += len(rx.parse_buffer(wire[k:k + 4096]) or [])
+        best = min(best, time.perf_counter() - t0)
+        check(got == n, f"pymavlink parsed {got} of {n} MAVLink v2 frames")
+    return n / best, f"{len(wire) // n} B frames"
+
+
+def pymavlink_figure() -> str:
+    """The anchor's words for a row: measured here, or why not."""
+    got = pymavlink_rate()
+    if got is None:
+        return "pymavlink not installed (make bench installs it: pip install -e '.[bench]')"
+    r, size = got
+    return f"pymavlink MAVLink v2 parse_buffer, measured here: {r:,.0f} frames/s ({size})"
 
 
 def rate(fn: Any, n: int) -> float:
@@ -38,6 +70,7 @@ def rate(fn: Any, n: int) -> float:
 
 
 def python_figures() -> list[Figure]:
+    anchor = pymavlink_figure()
     enc = rate(lambda i: protocol.encode_frame("TELEMETRY", TELEMETRY, i & 0xFF, 2), 20_000)
     wire = protocol.encode_frame("TELEMETRY", TELEMETRY, 1, 2)
     n = 20_000
@@ -45,18 +78,24 @@ def python_figures() -> list[Figure]:
     best = float("inf")
     for _ in range(3):
         dec = protocol.StreamDecoder()
+        got = []
         t0 = time.perf_counter()
         for k in range(0, len(stream), 4096):
-            dec.feed(stream[k:k + 4096])
+            got += dec.feed(stream[k:k + 4096])
         best = min(best, time.perf_counter() - t0)
-        assert dec.counters["frames_ok"] == n
+        check(len(got) == dec.counters["frames_ok"] == n and got[-1].fields == TELEMETRY,
+              f"StreamDecoder gave {len(got)} of {n} TELEMETRY frames "
+              f"({dec.counters['frames_ok']} counted), the last one "
+              f"{'right' if got and got[-1].fields == TELEMETRY else 'wrong'}")
     codec = protocol.CODECS.by_name["TELEMETRY"]
     payload = protocol.encode_payload("TELEMETRY", TELEMETRY)
     compiled = rate(lambda i: codec.construct.parse(payload), 20_000)
     interp = _interpreted_rate(payload)
     return [
-        ("Python encode_frame TELEMETRY (2 mech, 40 B)", f"{enc:,.0f} frames/s", PYMAVLINK),
-        ("Python StreamDecoder TELEMETRY, 4 kB chunks", f"{n / best:,.0f} frames/s", PYMAVLINK),
+        ("Python encode_frame TELEMETRY (2 mech, 40 B)", f"{enc:,.0f} frames/s",
+         "(the decoder's row has the anchor)"),
+        (f"Python StreamDecoder TELEMETRY, 4 kB chunks ({len(wire)} B frames)",
+         f"{n / best:,.0f} frames/s", anchor),
         ("payload parse, compiled construct", f"{compiled:,.0f} /s",
          f"interpreted construct: {interp:,.0f} /s ({compiled / interp:.1f}x slower)"),
     ]
