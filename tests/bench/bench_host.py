@@ -16,7 +16,7 @@ import protocol
 from host.device import Device
 from host.link import Link
 from tests.bench.bench_protocol import pymavlink_figure
-from tests.bench.checks import check
+from tests.bench.checks import check, goal
 
 Figure = tuple[str, str, str]
 
@@ -84,7 +84,8 @@ def ping_figures(n: int = 2000) -> list[Figure]:
                      f"({n} PINGs; {note})",
                      f"median {statistics.median(ms):.3f} ms, p99 {_pct(ms, 0.99):.3f} ms, "
                      f"max {ms[-1]:.2f} ms, {retries} retries",
-                     "ODrive ~5 ms, Dynamixel ~6 ms per transaction; goal median < 1 ms"))
+                     goal(statistics.median(ms) < 1.0,
+                          "ODrive ~5 ms, Dynamixel ~6 ms per transaction; goal median < 1 ms")))
     ms, retries = _ping_stats(1.0, n, _FAKE)
     out.append((f"PING round trip, pty, to a Python responder that answers at once ({n}; "
                 "the host link's own share)",

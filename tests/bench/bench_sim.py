@@ -16,8 +16,13 @@ import serial
 import protocol
 from hil_sim import Emulator, SimCore, presets
 from hil_sim.lockstep import LockstepHost
+from tests.bench.checks import goal
 
 GOAL = "goal >= 100x; ArduPilot SITL 8-100x, QEMU -icount ~31x"
+
+
+def _goal(factor: float) -> str:
+    return goal(factor >= 100, GOAL)
 
 
 def _lib_factor(moving: bool, device_s: float = 20.0) -> float:
@@ -125,17 +130,18 @@ def run() -> list[tuple[str, str, str]]:
     ping_ms, ping_dev_ms, ping_factor = _ping_figures()
     gait_factor, cycles = _gait_factor()
     return [
-        ("real-time factor, library free-running, robot at rest", f"{idle:.0f}x", GOAL),
-        ("real-time factor, library free-running, hop gait running", f"{moving:.0f}x", GOAL),
+        ("real-time factor, library free-running, robot at rest", f"{idle:.0f}x", _goal(idle)),
+        ("real-time factor, library free-running, hop gait running", f"{moving:.0f}x",
+         _goal(moving)),
         ("real-time factor, runner at --speed 0 (pty + observer polled), no host",
-         f"{runner:.0f}x", GOAL),
+         f"{runner:.0f}x", _goal(runner)),
         ("host in the loop: PING round trip over the pty, speed 0",
          f"{ping_ms:.2f} ms wall = {ping_dev_ms:.0f} ms device",
          "USB CDC on the board: ~1 ms; 921600 baud wire time of PING+PONG: 0.4 ms"),
         ("host in the loop: real-time factor during a PING flood", f"{ping_factor:.0f}x",
          "free-running factor above"),
         (f"host in the loop: real-time factor, {cycles}-cycle hop gait over the pty",
-         f"{gait_factor:.0f}x", GOAL),
+         f"{gait_factor:.0f}x", _goal(gait_factor)),
     ]
 
 
