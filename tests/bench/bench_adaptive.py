@@ -8,6 +8,14 @@ beats S_I1 by 1), counting the walk and the kinks. Each setting also runs on lam
 the change of measure says how often a learner that fast on Table I must be wrong there.
 Each run is also read at --max-trials budgets (BUDGETS), to show whether a budget that
 cuts the long runs short buys the goal.
+
+Table I is the instance the learner was tuned on. Beside its figure each goal setting
+also runs on a held-out family: random robots (Table I with every entry moved, seeds no
+tuning run used) whose best gait beats the second best by a gap drawn like Table I's
+(1, between 0.5 and 1.5), so that the decision is as hard as Table I's.
+
+MANDUCA_BENCH_SEEDS=N caps every seed count at N (for development: the full module takes
+about 12 minutes on two cores). Goals missed are marked MISSED in their rows.
 """
 
 from __future__ import annotations
@@ -26,14 +34,22 @@ from host.gaits.heuristic import circuit_cost
 from host.gaits.tasks import get_task
 from host.rewards import Rewards
 from host.synthetic import SyntheticRobot, paper_rewards
+from tests.bench.checks import goal
 
-SEEDS = 400
-ALT_SEEDS = 200  # runs on the alternative robot lambda
+
+def _seeds(n: int) -> int:
+    """n, or at most MANDUCA_BENCH_SEEDS (a shorter run for development)."""
+    cap = os.environ.get("MANDUCA_BENCH_SEEDS")
+    return min(n, max(2, int(cap))) if cap else n
+
+
+SEEDS = _seeds(400)
+ALT_SEEDS = _seeds(200)  # runs on the alternative robot lambda
 MAX_TRIALS = 3000
 GOAL_EPSILON = 0.4  # the indifference zone that reaches the issue's goal
 # the default stop, and two indifference zones (--epsilon), with their seeds: the goal's
 # setting on 1200, since 400 seeds leave about +-1% correct and +-20 trials
-SETTINGS = ((None, SEEDS), (GOAL_EPSILON, 3 * SEEDS), (0.5, SEEDS))
+SETTINGS = ((None, SEEDS), (GOAL_EPSILON, _seeds(3 * 400)), (0.5, SEEDS))
 SIGMA = 3.0
 S_I1 = ("01", "10", "11")
 S_I2 = ("00", "10", "11", "01")  # the runner-up, best on lambda
@@ -93,8 +109,12 @@ def _adaptive_one(job: tuple[int, float | None, bool]
     return right, pol.trials, conf, at_budget
 
 
-ROBOTS = 200  # calibration across robots: Table I + N(0, ROBOT_SPREAD^2) per entry
+ROBOTS = _seeds(200)  # calibration across robots: Table I + N(0, ROBOT_SPREAD^2) per entry
 ROBOT_SPREAD = 2.0
+HELD_OUT = _seeds(200)  # the held-out family, gaps like Table I's
+HELD_OUT_SEED = 50_000  # its seeds: no tuning run used them (the robots above: 10_000 + s)
+TABLE_I_GAP = 1.0  # S_I1 (15) against S_I2 (14)
+GAP_RANGE = (0.5, 1.5)
 
 
 def _robot(seed: int) -> Rewards:
@@ -108,11 +128,33 @@ def _robot(seed: int) -> Rewards:
     return Rewards(r.mechanisms, r.behaviours, list(r.states), T)
 
 
-def _robot_one(job: tuple[int, float | None]) -> tuple[bool, int, float]:
-    """One run on robot `seed`; right means the gait named is the best (with epsilon:
-    within epsilon of the best, what the stop claims)."""
-    seed, epsilon = job
-    r = _robot(seed)
+def _held_out_robot(seed: int) -> tuple[Rewards, float]:
+    """Robot `seed` of the held-out family, and its gap: Table I with every off-diagonal
+    entry moved by N(0, ROBOT_SPREAD^2), drawn again from the same seeded stream until
+    the best gait (not standing still) beats the second best (or standing still) by a gap
+    in GAP_RANGE, like Table I's."""
+    base = paper_rewards("i-shape")
+    rng = np.random.default_rng(HELD_OUT_SEED + seed)
+    off = 1 - np.eye(base.K)
+    while True:
+        T = {a: np.asarray(v, dtype=float) + ROBOT_SPREAD * rng.standard_normal(v.shape) * off
+             for a, v in base.T.items()}
+        r = Rewards(base.mechanisms, base.behaviours, list(base.states), T)
+        ranked = optimize(r, "translate+x", top=2, method="enumerate").ranked
+        if not ranked or ranked[0].cost <= 0:
+            continue
+        gap = ranked[0].cost - max(ranked[1].cost if len(ranked) > 1 else 0.0, 0.0)
+        if GAP_RANGE[0] <= gap <= GAP_RANGE[1]:
+            return r, gap
+
+
+def _robot_one(job: tuple[int, float | None] | tuple[int, float | None, bool]
+               ) -> tuple[bool, int, float]:
+    """One run on robot `seed` (of the held-out family when the job says so); right
+    means the gait named is the best (with epsilon: within epsilon of the best, what the
+    stop claims)."""
+    seed, epsilon, held_out = (*job, False)[:3]
+    r = _held_out_robot(seed)[0] if held_out else _robot(seed)
     res = optimize(r, "translate+x", top=1, method="enumerate")
     robot = SyntheticRobot(r, SIGMA, seed=seed, start=0)
     pol = AdaptivePolicy(r.states, ("translate+x",), confidence=0.95, epsilon=epsilon,
@@ -145,7 +187,27 @@ def _robot_rows(ex: ProcessPoolExecutor, epsilon: float | None
              + stop,
              f"{claimed.sum()} claimed >= 95%, {calib:.1%} of them right; {right.mean():.1%} "
              f"right overall, mean {trials.mean():.0f} trials (median {np.median(trials):.0f})",
-             "goal: >= 95% right when it claims 95%")]
+             goal(calib >= 0.95, "goal: >= 95% right when it claims 95%"))]
+
+
+def _held_out_rows(ex: ProcessPoolExecutor, epsilon: float | None, table_right: float,
+                   table_trials: float) -> list[tuple[str, str, str]]:
+    """The setting on the held-out family, beside its Table I figure."""
+    out = list(ex.map(_robot_one, [(s, epsilon, True) for s in range(HELD_OUT)],
+                      chunksize=10))
+    right = np.array([o[0] for o in out])
+    trials = np.array([o[1] for o in out])
+    claimed = np.array([o[2] for o in out]) >= 0.95
+    gaps = np.array([_held_out_robot(s)[1] for s in range(min(HELD_OUT, 50))])
+    return [(f"  held out: {HELD_OUT} random robots, best/second gap {GAP_RANGE[0]:g}-"
+             f"{GAP_RANGE[1]:g} (mean {gaps.mean():.2f}; Table I's {TABLE_I_GAP:g}), "
+             f"not tuned on",
+             f"{right.mean():.1%} ± {_se(right):.1%} correct, mean {trials.mean():.0f} ± "
+             f"{_se(trials):.0f} trials; {claimed.sum()} claimed >= 95%, "
+             f"{_share(right, claimed)} of them right",
+             goal(right.mean() >= 0.95 and trials.mean() <= 400,
+                  f"Table I (tuned on): {table_right:.1%} correct in {table_trials:.0f} "
+                  f"trials; goal >= 95% with <= 400 trials"))]
 
 
 def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None, seeds: int,
@@ -165,9 +227,11 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None, seeds: int,
         (f"adaptive ({opt}), {seeds} seeds",
          f"{right.mean():.1%} ± {_se(right):.1%} correct, mean {trials.mean():.0f} ± "
          f"{_se(trials):.0f} trials (median {np.median(trials):.0f}, max {trials.max()})",
-         "goal >= 95% with <= 400 trials; plain top-two TS: 470-570"),
+         goal(right.mean() >= 0.95 and trials.mean() <= 400,
+              "goal >= 95% with <= 400 trials") + "; plain top-two TS: 470-570"),
         (f"  calibration: runs that claimed >= 95%{' (within epsilon)' if epsilon else ''}",
-         f"{claimed.sum()} of {len(claimed)} runs, {calib:.1%} right", "goal: >= 95% right"),
+         f"{claimed.sum()} of {len(claimed)} runs, {calib:.1%} right",
+         goal(calib >= 0.95, "goal: >= 95% right")),
         (f"  within the CLI's default budget (--max-trials {CLI_BUDGET}, 20 rounds' worth)",
          f"{right_b.mean():.1%} right, mean {used_b.mean():.0f} trials; {sure_b.sum()} "
          f"stopped confident, {_share(right_b, sure_b)} of them right",
@@ -176,7 +240,9 @@ def _adaptive_rows(ex: ProcessPoolExecutor, epsilon: float | None, seeds: int,
          "; ".join(f"{b}: {budget[b][0].mean():.1%} ± {_se(budget[b][0]):.1%} right, mean "
                    f"{budget[b][2].mean():.0f} ± {_se(budget[b][2]):.0f}" for b in BUDGETS[1:]),
          "goal >= 95% with <= 400 trials on average"),
-    ] + _alt_rows(ex, epsilon, rate, right.mean(), trials.mean())
+    ] + (_held_out_rows(ex, epsilon, right.mean(), trials.mean())
+         if epsilon is None or epsilon == GOAL_EPSILON else []) \
+        + _alt_rows(ex, epsilon, rate, right.mean(), trials.mean())
 
 
 def _se(x: np.ndarray) -> float:
