@@ -19,8 +19,10 @@ stop_hogs() {
   for pid in "${hogs[@]}"; do wait "$pid" 2>/dev/null; done
   hogs=()
 }
+run_pid=""
 trap stop_hogs EXIT
-trap 'exit 130' INT TERM
+# a signal ends the run under way too (make runs in the background so `wait` returns at once)
+trap '[ -n "$run_pid" ] && kill "$run_pid" 2>/dev/null; exit 130' INT TERM
 if command -v stress-ng >/dev/null; then
   hog="stress-ng --cpu $cores"
   stress-ng --cpu "$cores" --quiet >/dev/null 2>&1 &
@@ -36,8 +38,11 @@ echo "test-stress: $runs x make $target $* with $hog running"
 results=() failed=0
 for i in $(seq "$runs"); do
   t0=$(date +%s)
-  make --no-print-directory "$target" "$@" >"$out/run-$i.log" 2>&1
+  make --no-print-directory "$target" "$@" >"$out/run-$i.log" 2>&1 &
+  run_pid=$!
+  wait "$run_pid"
   rc=$?
+  run_pid=""
   secs=$(($(date +%s) - t0))
   summary=$(grep -E '[0-9]+ (passed|failed)' "$out/run-$i.log" | tail -1)
   if [ "$rc" = 0 ]; then word=passed; else word=FAILED; failed=$((failed + 1)); fi
