@@ -49,6 +49,17 @@ def pymavlink_rate(n: int = 20_000) -> tuple[float, str] | None:
     return n / best, f"{len(wire) // n} B frames"
 
 
+def mavlink_overhead() -> str:
+    """MAVLink v2's bytes around a payload, measured on a packed ATTITUDE (unsigned)."""
+    try:
+        from pymavlink.dialects.v20 import common as mavlink2
+    except ImportError:
+        return "MAVLink v2 12 (unsigned; pymavlink not installed to measure it)"
+    tx = mavlink2.MAVLink(None, srcSystem=1, srcComponent=1)
+    m = tx.attitude_encode(1, 0.1, 0.2, 0.3, 0.01, 0.02, 0.03)
+    return f"MAVLink v2 {len(m.pack(tx)) - len(m.get_payload())} (unsigned, measured here)"
+
+
 def pymavlink_figure() -> str:
     """The anchor's words for a row: measured here, or why not."""
     got = pymavlink_rate()
@@ -150,7 +161,7 @@ def overhead_figures() -> list[Figure]:
     baud_rate = 921_600 / 10 / len(tel)
     return [
         ("bytes of overhead per frame", f"{empty} B (payload ≤ 240 B)",
-         "MAVLink v2 12 (unsigned), Dynamixel 2.0 10, ODrive UART 13"),
+         f"{mavlink_overhead()}; Dynamixel 2.0 10, ODrive UART 13 (their specs)"),
         ("TELEMETRY (2 mech) on the wire", f"{len(tel)} B for {payload} B payload",
          f"{baud_rate:,.0f} frames/s max at 921600 baud 8N1"),
     ]
