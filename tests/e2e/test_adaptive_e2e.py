@@ -64,13 +64,14 @@ What is asserted, and why it is honest:
 - midline-s, rotate+ and rotate- (the near-tie of the demo): the fixed run's own P(best)
   for rotate- is checked to be a near-tie; at --confidence 0.95 the adaptive learner must
   not claim it (measured: budget spent, rotate+ 0.80-0.89, rotate- 0.54-0.79, both
-  "standing still", said "below the 0.95 asked"); with --epsilon 1 it stops early
-  (measured 44-56 learning trials) and the gaits it names are checked to be within
-  epsilon of the fixed run's best on the fixed run's own estimates. Every midline-s
-  rotation gait is within 0.1 of standing still (--epsilon 0.1 spends the budget,
-  measured 0.974 / 0.917), so for them that check passes on any answer; translate+x is
-  learned in the same run at --epsilon 2, where gaits worse than the best by more than 2
-  exist (the test checks that they do), so a wrong claim there fails it.
+  "standing still", said "below the 0.95 asked"). Then rotate+, rotate- and
+  translate+x at --epsilon 2: it stops early (measured 37 and 49 transitions, two runs)
+  and the gaits it names are checked to be within epsilon of the fixed run's best on
+  the fixed run's own estimates. Every midline-s rotation gait is within 0.1 of standing
+  still (--epsilon 0.1 spends the budget, measured 0.974 / 0.917), so for them that check
+  passes on any answer (it did at --epsilon 1 alone, before); on translate+x gaits worse
+  than the best by more than 2 exist (the test checks that they do), so a wrong claim
+  there fails it (measured: naming 00,11 instead fails it, -0.31 against 7.14 - 2).
 """
 
 from __future__ import annotations
