@@ -23,14 +23,15 @@ ARM_CC      := arm-none-eabi-gcc
 TEST_C_TARGETS :=
 BENCH_PREREQS  :=
 
-.PHONY: help venv sys-deps test test-c test-py lint demo bench proto firmware flash sim host-native \
-        qemu-smoke fuzz clean
+.PHONY: help venv sys-deps test test-c test-py test-stress lint demo bench proto firmware flash sim \
+        host-native qemu-smoke fuzz clean
 
 help:
 	@echo "manduca - make targets"
 	@echo "  make demo        learn, optimise and run gaits on the emulator; writes runs/demo-*/"
 	@echo "  make test        every test, Python and C (installs what it needs)"
 	@echo "                   pytest runs on every core (up to 4); PYTEST_JOBS=0 for one process"
+	@echo "  make test-stress make test 3 times in a row with every core kept busy (STRESS_RUNS=3)"
 	@echo "  make firmware    cross-build the STM32F411 image and check the size budget"
 	@echo "  make flash       flash the Nucleo-F411RE (PROBE=openocd|st-flash)"
 	@echo "  make sim         build the emulator's shared library"
@@ -53,23 +54,16 @@ venv: $(STAMP) host-native
 
 # ------------------------------------------------------------------ system packages
 # Installed with apt-get when missing and permitted (root or passwordless sudo,
-# and MANDUCA_NO_APT unset). Tests that need a missing one skip loudly.
+# and MANDUCA_NO_APT unset) by tests/tools/sys_deps.sh; "a|b" = a, else b.
+# Tests that need a missing one skip loudly; with MANDUCA_REQUIRE_TOOLS=1 (.ci/run)
+# a missing package or tool is an error naming it. The stamp means "all installed".
 
-SYS_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm clang libclang-rt-14-dev valgrind
+SYS_PACKAGES := gcc-arm-none-eabi libnewlib-arm-none-eabi qemu-system-arm clang \
+                libclang-rt-dev|libclang-rt-14-dev valgrind stress-ng
 SYS_STAMP    := $(BUILD)/.sys-deps
 
-$(SYS_STAMP):
-	@mkdir -p $(BUILD)
-	@missing=""; for p in $(SYS_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || missing="$$missing $$p"; done; \
-	if [ -z "$$missing" ]; then exit 0; fi; \
-	if [ -n "$${MANDUCA_NO_APT:-}" ]; then \
-	  echo "!!! NOTICE: missing system packages:$$missing (MANDUCA_NO_APT set); tests that need them will SKIP"; exit 0; fi; \
-	if [ "$$(id -u)" = 0 ]; then sudo=""; elif sudo -n true 2>/dev/null; then sudo="sudo -n"; else \
-	  echo "!!! NOTICE: missing system packages:$$missing and no root to apt-get them; tests that need them will SKIP"; exit 0; fi; \
-	echo "installing system packages:$$missing"; \
-	( $$sudo apt-get update -qq && DEBIAN_FRONTEND=noninteractive $$sudo apt-get install -y -qq --no-install-recommends $$missing ) >$(BUILD)/apt.log 2>&1 \
-	  || echo "!!! NOTICE: apt-get failed (see build/apt.log); tests that need$$missing will SKIP"
-	@touch $@
+$(SYS_STAMP): $(ROOT)/tests/tools/sys_deps.sh $(ROOT)/Makefile
+	@$(SHELL) $< $@ $(BUILD)/apt.log $(foreach p,$(SYS_PACKAGES),'$(p)')
 
 sys-deps: $(SYS_STAMP)
 
@@ -95,7 +89,17 @@ test-c: $(TEST_C_TARGETS)
 PYTEST_JOBS ?= auto
 test-py: $(STAMP) sim host-native
 	@rc=0; $(VENV)/bin/ruff check . || rc=1; \
-	$(VENV)/bin/pytest -q -n $(PYTEST_JOBS) --maxprocesses=4 --dist worksteal || rc=1; exit $$rc
+	$(VENV)/bin/pytest -q -n $(PYTEST_JOBS) --maxprocesses=4 --dist worksteal $(PYTEST_ARGS) || rc=1; \
+	exit $$rc
+
+# `make test` STRESS_RUNS times under a CPU hog on every core (tests/tools/stress.sh); its
+# result goes to build/test-stress/result.json, which `make bench` reports. A subset:
+# make test-stress STRESS_RUNS=1 STRESS_TARGET=test-py PYTEST_ARGS=tests/host/test_clock.py
+STRESS_RUNS   ?= 3
+STRESS_TARGET ?= test
+test-stress: $(STAMP) $(SYS_STAMP)
+	@$(SHELL) tests/tools/stress.sh $(BUILD)/test-stress $(STRESS_RUNS) $(STRESS_TARGET) \
+	  $(if $(PYTEST_ARGS),PYTEST_ARGS='$(PYTEST_ARGS)')
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check .
@@ -103,7 +107,13 @@ lint: $(STAMP)
 demo: $(STAMP) sim host-native
 	$(VENV)/bin/manduca demo
 
-bench: $(STAMP) $(SYS_STAMP) sim host-native $(BENCH_PREREQS)
+# the bench extra (anchors measured in the same run: pymavlink)
+BENCH_STAMP := $(VENV)/.bench-installed
+$(BENCH_STAMP): pyproject.toml $(STAMP)
+	$(PIP) install -q -e '.[dev,bench]'
+	@touch $@
+
+bench: $(STAMP) $(BENCH_STAMP) $(SYS_STAMP) sim host-native $(BENCH_PREREQS)
 	$(PY) -m tests.bench
 
 clean:
