@@ -157,7 +157,9 @@ def test_hop_rotation_is_about_a_degree_per_cycle() -> None:
     of a degree per hop cycle, the I-shape by half of that, with no translation."""
     simple_s, i_shape = gait(HOP, 4, d_mm=4.0), gait(HOP, 4, d_mm=56.0)
     assert simple_s["theta"] < -0.5 and i_shape["theta"] > 0.25, (simple_s, i_shape)
-    assert abs(simple_s["x"]) + abs(simple_s["y"]) < 0.05, simple_s
+    # the residual in the paper's cost (mm and degrees) is small next to J_theta
+    for hop in (simple_s, i_shape):
+        assert abs(hop["x"]) + abs(hop["y"]) < 0.1 * abs(hop["theta"]), hop
 
 
 @pytest.mark.xfail(strict=True, raises=AssertionError, reason="the net turn per hop is what the "

@@ -90,7 +90,11 @@ def _same_trials_agree(trials, truth: _TruthLog) -> None:
     assert n == 24 and worst[0] <= 0.5 and worst[1] <= 0.3
 
 
-@pytest.mark.parametrize("fast_emulator", [{"speed": SPEED}], indirect=True)
+# Two learning runs are compared here, so the plant's trial-to-trial variation (issue #32:
+# a std of 30-80 % of the mean) would swamp the camera's error: the robot runs its mean
+# mechanics (spread 0), and the differences left are the camera's and the capstan's history.
+@pytest.mark.parametrize("fast_emulator", [{"speed": SPEED, "overrides": {"spread": 0.0}}],
+                         indirect=True)
 def test_learning_through_the_camera_agrees_with_the_truth(fast_emulator, tmp_path):
     cam = PinholeCamera.looking_down(960, 540)
     save(Intrinsics(960, 540, cam.matrix, cam.dist), tmp_path / "cam.toml")
