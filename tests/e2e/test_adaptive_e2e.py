@@ -11,8 +11,15 @@ scored on 4000 draws of the mean matrices, N(mean, std^2 / n)); a decided gait h
 seeds 2 and 3 they pick standing still for midline-s rotate- (P 0.75, 0.66), still a
 near-tie; the premise checks say so if the setup changes.
 
-What 20 fixed rounds decide on this emulator (measured 22:20-22:40 UTC, seed 1, table; best,
-runner-up, P(best)):
+Since issue #32 the plant scatters like a real robot (median Tx std 30-80 % of the median
+|mean|), and 20 fixed rounds no longer decide i-shape translate+x outright (S_I1 against
+S_I2, P(best) 0.84); they decide it to within the run's epsilon of 2 (checked), so that case
+asserts a gait within epsilon of the fixed run's best. Measured then (seed 1, 2026-12-24):
+i-shape translate+x --epsilon 2: 109 transitions against 241; df-nonsymmetric standing
+still: 17; midline-s rotate± at the default stop: the budget, rotate- at 0.14.
+
+Before issue #32 (the deterministic floor field only), what 20 fixed rounds decided on this
+emulator (measured 22:20-22:40 UTC, seed 1, table; best, runner-up, P(best)):
 
 - i-shape: translate+x 01,10,11 7.46 / 6.93, 1.000; translate-x 01,11,10 7.42 / 7.33,
   0.988; rotate+ hop 00,11 +0.025 / still, 0.36; rotate- still / -0.044, 1.000
@@ -137,8 +144,9 @@ def _all_gaits(rewards) -> list[list[str]]:
     return [[rewards.states[i] for i in c] for c in cycles] + [[]]
 
 
-def _p_best(rewards, task: str, best: list[str], draws: int = 4000) -> float:
-    """P(`best` is the best gait) under N(mean, std^2/n) per transition and axis."""
+def _p_best(rewards, task: str, best: list[str], draws: int = 4000, eps: float = 0.0) -> float:
+    """P(`best` is the best gait, or within `eps` of it) under N(mean, std^2/n) per
+    transition and axis."""
     from host.gaits.circuits import circuits
     from host.gaits.tasks import get_task
 
@@ -157,7 +165,7 @@ def _p_best(rewards, task: str, best: list[str], draws: int = 4000) -> float:
     for g, nm in enumerate(names):
         if len(nm) == len(best) and any(nm[s:] + nm[:s] == best for s in range(len(nm))):
             idx = g
-    return float((np.argmax(cost, axis=1) == idx).mean())
+    return float((cost[:, idx] >= cost.max(axis=1) - eps).mean())
 
 
 def _report(label: str, n_fixed: int, n_adaptive: int, meta: dict) -> str:
@@ -178,10 +186,11 @@ def test_adaptive_reaches_the_decided_gaits_with_fewer_transitions(fast_emulator
     fixed, _ = _learn(url, tmp_path, "fixed", "--rounds", "20")
     gf = _gaits(fixed, tasks)
     rf = _rewards(fixed)
-    for t in tasks:  # the premise: 20 fixed rounds decide these gaits
-        p = _p_best(rf, t, gf[t])
-        assert p >= 0.99, (f"20 fixed rounds no longer decide {t} ({gf[t]}, P(best) {p:.3f}): "
-                           "re-measure the setup of this test")
+    eps = float(extra[extra.index("--epsilon") + 1]) if "--epsilon" in extra else 0.0
+    for t in tasks:  # the premise: 20 fixed rounds decide these gaits (to within epsilon)
+        p = _p_best(rf, t, gf[t], eps=eps)
+        assert p >= 0.99, (f"20 fixed rounds no longer decide {t} ({gf[t]}, P(best within "
+                           f"{eps}) {p:.3f}): re-measure the setup of this test")
     adaptive, err = _learn(url, tmp_path, "adaptive", "--adaptive", "--tasks", ",".join(tasks),
                            *extra)
     meta = _adaptive(adaptive)
@@ -194,8 +203,15 @@ def test_adaptive_reaches_the_decided_gaits_with_fewer_transitions(fast_emulator
     assert f"used {meta['learning_trials']} learning trials" in err
     for t in tasks:
         assert f"{t}: " in err and "below the" not in err
-    # the same gaits as 20 fixed rounds, with fewer transitions
-    assert _gaits(adaptive, tasks) == gf, line
+    # the gaits 20 fixed rounds decide (with epsilon: a gait within epsilon of the fixed
+    # run's best by its rewards; at a real robot's spread the inching gaits S_I1 and S_I2
+    # are closer than that, so either may be named), with fewer transitions
+    ga = _gaits(adaptive, tasks)
+    for t in tasks:
+        if eps:
+            assert _cost(rf, t, ga[t]) >= _cost(rf, t, gf[t]) - eps, (t, ga[t], gf[t], line)
+        else:
+            assert ga[t] == gf[t], (t, ga[t], gf[t], line)
     assert n_adaptive < n_fixed, line
 
 
