@@ -49,7 +49,7 @@ class Emulator:
                  link: str = "pty", tcp_port: int | None = None, voltage: float | None = None,
                  *, symlink: str | None = "auto", config_path: str | None = None,
                  observer_port: int = 0, overrides: dict[str, Any] | None = None,
-                 library: str | None = None) -> None:
+                 sets: dict[str, float] | None = None, library: str | None = None) -> None:
         if link not in LINKS:
             raise UsageError(f"unknown link '{link}'", "use link='pty' or link='tcp'")
         if speed is None or speed < 0:
@@ -60,7 +60,7 @@ class Emulator:
             raise UsageError(f"TCP port {tcp_port} is out of range", "use 1..65535 (0 = any)")
         if config_path is not None:
             check_config_path(config_path)
-        self.resolved = presets.resolve(preset, surface, voltage, overrides)
+        self.resolved = presets.resolve(preset, surface, voltage, overrides, sets)
         self.preset, self.surface, self.seed = preset, surface, int(seed)
         self._tmpdir: str | None = None
         if config_path is None:

@@ -7,12 +7,18 @@ comment saying where it comes from. Fields a preset does not set keep
 ``sim_default_params()`` (their sources are noted in hil_sim/csrc/plant.c).
 
 ``resolve()`` layers: library defaults < robot preset < surface preset < voltage <
-explicit overrides (the sweep's ``d``).
+explicit overrides (sim_params_t fields) < registry values (``--set NAME=VALUE``,
+``--spread``; names and ranges in ``hil_sim/params.py``).
+
+A robot or surface may also be a preset FILE: anything that ends in ``.toml`` or
+names a path (``--preset fitted.toml``, ``--preset runs/fit/i-shape.toml``), e.g.
+the preset ``manduca sim fit`` writes.
 """
 
 from __future__ import annotations
 
 import ctypes as C
+import os
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -36,6 +42,9 @@ class Preset:
     summary: str
     params: dict[str, Any]
     path: Path
+    # a robot preset's values for one surface (e.g. a fitted mu), applied over that
+    # surface preset: [surface_params.table] in the file
+    surface_params: dict[str, dict[str, Any]] = field(default_factory=dict)
 
 
 @dataclass
@@ -46,12 +55,23 @@ class Resolved:
     surface: str
     voltage: float
     params: dict[str, Any] = field(default_factory=dict)
+    sets: dict[str, float] = field(default_factory=dict)  # registry name -> value (--set)
+
+
+def is_path(name: str) -> bool:
+    """A preset given as a file (``fitted.toml``, ``./x``, ``runs/fit/a.toml``)."""
+    return name.endswith(".toml") or "/" in name or os.sep in name
+
+
+def label(name: str) -> str:
+    """A preset's short name: a file's stem, else the name itself."""
+    return Path(name).stem if is_path(name) else name
 
 
 def _load_file(path: Path) -> Preset:
     try:
         data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except (OSError, tomllib.TOMLDecodeError) as e:
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
         raise UsageError(f"preset file {path} does not parse: {e}",
                          "fix the TOML syntax (see the other presets)") from e
     kind = data.get("kind")
@@ -62,7 +82,14 @@ def _load_file(path: Path) -> Preset:
     if not isinstance(params, dict):
         raise UsageError(f"preset {path.name}: [params] is not a table", "see the other presets")
     check_params(params, path.name)
-    return Preset(path.stem, kind, str(data.get("summary", "")), params, path)
+    per_surface = data.get("surface_params", {})
+    if not isinstance(per_surface, dict) or not all(isinstance(v, dict)
+                                                    for v in per_surface.values()):
+        raise UsageError(f"preset {path.name}: [surface_params.NAME] must be tables",
+                         "e.g. [surface_params.table] with mu = [...]")
+    for name, values in per_surface.items():
+        check_params(values, f"{path.name} [surface_params.{name}]")
+    return Preset(path.stem, kind, str(data.get("summary", "")), params, path, per_surface)
 
 
 def all_presets() -> list[Preset]:
@@ -74,10 +101,22 @@ def names(kind: str) -> list[str]:
 
 
 def load(name: str, kind: str) -> Preset:
-    """The preset called ``name`` of the given kind, or a UsageError listing the valid ones."""
+    """The preset called ``name`` (or the preset file ``name``) of the given kind, or a
+    UsageError listing the valid ones."""
+    if is_path(name):
+        file = Path(name)
+        if not file.is_file():
+            raise UsageError(f"preset file {name} does not exist",
+                             f"give a {kind} preset TOML file or one of: "
+                             f"{', '.join(names(kind))}")
+        preset = _load_file(file)
+        if preset.kind != kind:
+            raise UsageError(f"preset file {name} is a {preset.kind} preset, not a {kind}",
+                             f'a {kind} preset file has kind = "{kind}"')
+        return preset
     path = PRESET_DIR / f"{name}.toml"
     valid = ", ".join(names(kind))
-    if "/" in name or not path.exists():
+    if not path.exists():
         raise UsageError(f"unknown {kind} preset '{name}'",
                          f"choose one of: {valid} (`manduca sim presets` lists them)")
     preset = _load_file(path)
@@ -96,19 +135,30 @@ def check_voltage(volts: float) -> float:
 
 
 def resolve(robot: str = DEFAULT_ROBOT, surface: str = DEFAULT_SURFACE,
-            voltage: float | None = None, overrides: dict[str, Any] | None = None) -> Resolved:
+            voltage: float | None = None, overrides: dict[str, Any] | None = None,
+            sets: dict[str, float] | None = None) -> Resolved:
+    """The layers (see the module doc); ``sets`` are registry names, range-checked."""
     rp = load(robot, "robot")
     sp = load(surface, "surface")
     params: dict[str, Any] = {}
     params.update(rp.params)
     params.update(sp.params)
+    params.update(rp.surface_params.get(label(surface), {}))
     volts = check_voltage(voltage if voltage is not None else
                           float(params.get("supply_v", DEFAULT_VOLTAGE)))
     params["supply_v"] = volts
     if overrides:
         check_params(overrides, "overrides")
         params.update(overrides)
-    return Resolved(robot, surface, volts, params)
+    if sets:
+        from . import params as registry
+
+        for name, value in sets.items():
+            registry.get(name).check(value)
+        params = registry.apply_values(params, sets)
+        if "supply_v" in sets:
+            volts = check_voltage(float(sets["supply_v"]))
+    return Resolved(robot, surface, volts, params, dict(sets or {}))
 
 
 def _field_types() -> dict[str, Any]:

@@ -45,6 +45,17 @@ def add_port_options(p: argparse.ArgumentParser) -> None:
                    help="print every frame in hex and decoded, with timestamps, to stderr")
 
 
+def add_set_options(p: argparse.ArgumentParser) -> None:
+    """``--set NAME=VALUE`` (repeatable) and ``--spread S``: emulator parameters over the
+    preset, checked against hil_sim/params.py (``manduca sim params`` lists them)."""
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE", dest="sets",
+                   help="override one emulator parameter of the preset, checked against its "
+                   "range (repeatable; `manduca sim params` lists them), e.g. --set mu_soft=0.6")
+    p.add_argument("--spread", type=float, default=None, metavar="S",
+                   help="scale every trial-to-trial variation mechanism of the emulator "
+                   "(0 = deterministic plant, 1 = default, up to 5)")
+
+
 def check_output_file(path: str | os.PathLike[str], flag: str) -> Path:
     """A file a command will write, checked before any work: not a folder, and in a
     folder that exists (none is created behind the user's back)."""

@@ -22,7 +22,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from host.cli.common import check_output_dir, check_output_file, check_seed
+from host.cli.common import add_set_options, check_output_dir, check_output_file, check_seed
 from host.errors import UsageError
 from host.learning.rundir import RunDir
 
@@ -42,7 +42,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                        description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="Example: manduca demo --preset i-shape --surface table --seed 2")
-    p.add_argument("--preset", default="midline-s", help="robot preset (default midline-s)")
+    p.add_argument("--preset", default="midline-s",
+                   help="robot preset or preset FILE.toml (default midline-s)")
     p.add_argument("--surface", default="table", help="surface (default table)")
     p.add_argument("--seed", type=int, default=1, help="emulator seed (default 1)")
     p.add_argument("--speed", type=float, default=DEFAULT_SPEED,
@@ -54,11 +55,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", default=None, metavar="FILE", help="also write report.json here")
     p.add_argument("--runs-dir", default="runs", help="where the run folder goes (runs)")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_set_options(p)
     p.set_defaults(func=run_demo_cmd)
 
 
 def _check(args: argparse.Namespace) -> None:
     check_seed(args.seed)
+    try:
+        from hil_sim import params
+    except ImportError as e:
+        raise UsageError(f"the emulator is not available ({e})",
+                         "build it with `make sim` (make demo does this)") from None
+    args.set_values = params.parse_sets(args.sets, args.spread)
     check_output_dir(args.runs_dir, "--runs-dir")
     if args.json:
         check_output_file(args.json, "--json")
@@ -73,25 +81,28 @@ def _check(args: argparse.Namespace) -> None:
         raise UsageError(f"--settle {args.settle}: give 0..10 s", "e.g. --settle 0.3")
 
 
-def start_emulator(preset: str, surface: str, seed: int, speed: float) -> Any:
+def start_emulator(preset: str, surface: str, seed: int, speed: float,
+                   sets: dict[str, float] | None = None) -> Any:
     try:
         from hil_sim import Emulator
     except ImportError as e:
         raise UsageError(f"the emulator is not available ({e})",
                          "build it with `make sim` (make demo does this)") from None
-    return Emulator(preset=preset, surface=surface, seed=seed, speed=speed, link="pty")
+    return Emulator(preset=preset, surface=surface, seed=seed, speed=speed, link="pty",
+                    sets=sets)
 
 
 def run_demo(*, preset: str = "midline-s", surface: str = "table", seed: int = 1,
              speed: float = DEFAULT_SPEED, rounds: int = 20, cycles: int = 10,
              settle_s: float = 0.3, runs_dir: str | Path = "runs", progress: bool = False,
-             console: Console | None = None) -> tuple[dict[str, Any], Path]:
+             console: Console | None = None, sets: dict[str, float] | None = None
+             ) -> tuple[dict[str, Any], Path]:
     """Run the demo; returns (report dict, run folder)."""
     console = console or Console(stderr=True)
     log = _DeviceLog()
     try:
         return _run_demo(preset, surface, seed, speed, rounds, cycles, settle_s, runs_dir,
-                         progress, console, log)
+                         progress, console, log, sets or {})
     finally:
         log.close()
 
@@ -119,20 +130,23 @@ class _DeviceLog(logging.Handler):
 
 def _run_demo(preset: str, surface: str, seed: int, speed: float, rounds: int, cycles: int,
               settle_s: float, runs_dir: str | Path, progress: bool, console: Console,
-              log: _DeviceLog) -> tuple[dict[str, Any], Path]:
+              log: _DeviceLog, sets: dict[str, float]) -> tuple[dict[str, Any], Path]:
     from host.device import Device
     from host.pose.sim import SimPose
 
     t0 = time.monotonic()
-    name = f"demo-{preset}-{surface}-{seed}-{time.strftime('%Y%m%d-%H%M%S')}"
-    with start_emulator(preset, surface, seed, speed) as emu, Device.open(emu.serial_url) as dev:
+    from hil_sim.presets import label
+
+    name = f"demo-{label(preset)}-{label(surface)}-{seed}-{time.strftime('%Y%m%d-%H%M%S')}"
+    with start_emulator(preset, surface, seed, speed, sets) as emu, \
+            Device.open(emu.serial_url) as dev:
         d0 = dev.device_time()
         relax_link_watchdog(dev, speed)
         pose = SimPose(emulator=emu)
         pose.start(dev)
         run = RunDir.create(name, runs_dir)
         robot = {"preset": preset, "surface": surface, "seed": seed, "speed": speed,
-                 "emulator": True}
+                 "emulator": True, **({"sets": dict(sets)} if sets else {})}
         learner, meta = _learn(dev, pose, run, rounds, settle_s, robot, progress, console)
         gaits, executed = _optimise_and_run(dev, pose, run, cycles, settle_s, console)
         link = _link_counters(dev)
@@ -273,7 +287,8 @@ def run_demo_cmd(args: argparse.Namespace) -> int:
     rep, run_dir = run_demo(preset=args.preset, surface=args.surface, seed=args.seed,
                             speed=args.speed, rounds=args.rounds, cycles=args.cycles,
                             settle_s=args.settle, runs_dir=args.runs_dir,
-                            progress=not args.quiet and sys.stderr.isatty(), console=console)
+                            progress=not args.quiet and sys.stderr.isatty(), console=console,
+                            sets=args.set_values)
     if args.json:
         Path(args.json).write_text(json.dumps(rep, indent=1) + "\n")
     Console().print(summary_table(rep, run_dir))

@@ -14,6 +14,7 @@ import sys
 import time
 from typing import Any
 
+from host.cli.common import add_set_options
 from host.errors import DeviceError, UsageError
 
 RUN_EXAMPLES = """examples:
@@ -80,14 +81,20 @@ def register(sub: Any) -> None:
     _add_robot_args(sp)
     sp.set_defaults(func=cmd_sweep)
 
+    from host.cli import sim_fit_cmds
+
+    sim_fit_cmds.register(ssub)
+
 
 def _add_robot_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--preset", default="midline-s",
-                   help="robot preset (default midline-s; `manduca sim presets` lists them)")
+                   help="robot preset or preset FILE.toml (default midline-s; `manduca sim "
+                   "presets` lists them)")
     p.add_argument("--surface", default="table", help="surface preset (default table)")
     p.add_argument("--seed", type=int, default=1, help="seed of every random draw (default 1)")
     p.add_argument("--voltage", type=float, default=None, metavar="V",
                    help="supply voltage (default the preset's, 11 V as in the paper)")
+    add_set_options(p)
 
 
 # ------------------------------------------------------------------ checks
@@ -103,6 +110,14 @@ def _check_common(args: argparse.Namespace) -> None:
         presets.check_voltage(args.voltage)
     if not 0 <= args.seed < 2**63:
         raise UsageError(f"--seed {args.seed} is out of range", "use 0 .. 2^63-1")
+    args.set_values = parse_set_options(args)
+
+
+def parse_set_options(args: argparse.Namespace) -> dict[str, float]:
+    """``--set``/``--spread`` as registry name -> value (UsageError on a bad one)."""
+    from hil_sim import params
+
+    return params.parse_sets(args.sets, args.spread)
 
 
 def _check_run(args: argparse.Namespace) -> None:
@@ -138,7 +153,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     emu = Emulator(preset=args.preset, surface=args.surface, seed=args.seed, speed=args.speed,
                    link="pty", tcp_port=args.tcp, voltage=args.voltage,
                    symlink=None if args.symlink in ("", "none") else args.symlink,
-                   config_path=args.config, observer_port=args.observer_port)
+                   config_path=args.config, observer_port=args.observer_port,
+                   sets=args.set_values)
     previous = signal.signal(signal.SIGTERM, _sigterm)
     try:
         host, port = emu.observer
