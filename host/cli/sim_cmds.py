@@ -33,6 +33,14 @@ SWEEP_EXAMPLES = """examples:
   manduca sim sweep d=4:56:4 --gait 00,11                the hop gait, d = 4, 8, ... 56 mm
   manduca sim sweep d=4,30,56 --gait 00,11 --cycles 10 --plot hop.png
   manduca sim sweep d=0:60:5 --gait 10,11,01 --json     the inching gait, as JSON
+  manduca sim sweep d=4:56:4 mu_soft=0.5,0.68 --seeds 1:8 --out rows.csv
+                                                        a grid, 8 seeds: mean +- std
+  manduca sim sweep d=4,30,56 --learn --rounds 5 --workers 2 --out best.csv
+                                                        learn + optimise at each point
+  manduca sim sweep body_ei_plan_nmm2=1e5,3e5,1e6 --scheduler tcp://10.0.0.5:8786
+
+NAME is any emulator parameter (`manduca sim params`; d = d_mm); several NAME=...
+make a grid. Rows (one per point, seed and, with --learn, task) go to --out.
 """
 
 
@@ -72,12 +80,25 @@ def register(sub: Any) -> None:
                          "translation per cycle (the paper's design tool, by simulation).",
                          epilog=SWEEP_EXAMPLES,
                          formatter_class=argparse.RawDescriptionHelpFormatter)
-    sp.add_argument("spec", metavar="SPEC", help="NAME=START:STOP:STEP or NAME=V1,V2,...; "
-                    "NAME is d (mm)")
-    sp.add_argument("--gait", default="00,11", help="states, comma separated (default 00,11)")
+    sp.add_argument("specs", nargs="+", metavar="SPEC", help="NAME=START:STOP:STEP or "
+                    "NAME=V1,V2,...; NAME is any emulator parameter (d = d_mm, mm)")
+    sp.add_argument("--gait", default=None, help="states, comma separated (default 00,11)")
     sp.add_argument("--cycles", type=int, default=5, help="cycles per value (default 5)")
-    sp.add_argument("--plot", metavar="FILE.png", default=None, help="plot rotation against d")
+    sp.add_argument("--seeds", default=None, metavar="A:B|S,S,...",
+                    help="several seeds per point, reported as mean +- std (default --seed)")
+    sp.add_argument("--learn", action="store_true",
+                    help="learn and optimise at each point instead of running one gait: the "
+                    "best gait and its cost per task")
+    sp.add_argument("--rounds", type=int, default=5,
+                    help="Euler rounds learned per point with --learn (default 5)")
+    sp.add_argument("--out", default=None, metavar="ROWS.csv|ROWS.parquet",
+                    help="write the tidy rows (parquet needs pyarrow)")
+    sp.add_argument("--plot", metavar="FILE.png", default=None,
+                    help="plot rotation against the (one) swept parameter")
     sp.add_argument("--json", action="store_true", help="print the rows as JSON")
+    from host.cli.sim_fit_cmds import add_executor_options
+
+    add_executor_options(sp)
     _add_robot_args(sp)
     sp.set_defaults(func=cmd_sweep)
 
@@ -214,37 +235,95 @@ def _highlights(params: dict[str, Any]) -> dict[str, Any]:
 def cmd_sweep(args: argparse.Namespace) -> int:
     _check_common(args)
     from hil_sim import sweep
+    from hil_sim.executor import Executor, Interrupted, check_options
 
-    key, values = sweep.parse_spec(args.spec)
-    gait = sweep.parse_gait(args.gait)
+    names, grid = sweep.parse_grid(args.specs)
+    if args.learn and args.gait is not None:
+        raise UsageError("--learn finds the best gait itself; --gait is for a fixed gait",
+                         "drop --gait, or drop --learn")
+    gait = sweep.parse_gait(args.gait or "00,11")
     if not 1 <= args.cycles <= 1000:
         raise UsageError(f"--cycles {args.cycles} is out of range", "use 1..1000, e.g. --cycles 5")
-    if args.plot is not None and not args.plot.lower().endswith(".png"):
-        raise UsageError(f"--plot {args.plot}: the plot is a PNG file", "e.g. --plot sweep.png")
-
-    def progress(row: Any) -> None:
-        if not args.json:
-            print(_fmt_row(row), flush=True)
-
-    if not args.json:
-        print(f"sweep {args.spec}, gait {args.gait}, {args.cycles} cycles, {args.preset} body "
-              f"on {args.surface}, seed {args.seed}")
-        print(f"{'d_mm':>6} {'rot_deg/cyc':>12} {'fwd_mm/cyc':>11} {'lat_mm/cyc':>11} "
-              f"{'cycle_s':>8} {'cycles':>6}  result")
-    rows = sweep.sweep(key, values, gait, args.cycles, robot=args.preset, surface=args.surface,
-                       seed=args.seed, voltage=args.voltage, progress=progress)
-    if args.plot:
-        sweep.plot(rows, args.plot, f"gait {args.gait}, {args.cycles} cycles, "
-                   f"{args.surface}, seed {args.seed}")
-        if not args.json:
-            print(f"plot: {args.plot}")
+    if not 1 <= args.rounds <= 100:
+        raise UsageError(f"--rounds {args.rounds} is out of range", "use 1..100, e.g. --rounds 5")
+    seeds = sweep.parse_seeds(args.seeds) if args.seeds is not None else [args.seed]
+    if len(grid) * len(seeds) > sweep.MAX_POINTS:
+        raise UsageError(f"{len(grid)} points x {len(seeds)} seeds is too many runs",
+                         f"give at most {sweep.MAX_POINTS}")
+    if args.plot is not None:
+        if not args.plot.lower().endswith(".png"):
+            raise UsageError(f"--plot {args.plot}: the plot is a PNG file", "e.g. --plot sweep.png")
+        if len(names) != 1 or args.learn:
+            raise UsageError("--plot draws rotation against one swept parameter",
+                             "sweep one parameter without --learn, or use --out and plot "
+                             "the rows yourself")
+    out = sweep.check_out(args.out) if args.out else None
+    check_options(args.workers, args.scheduler)
+    points = [sweep.Point(tuple(names), values, seed, args.preset, args.surface, args.voltage,
+                          tuple(args.set_values.items()), tuple(gait), args.cycles, args.learn,
+                          args.rounds) for values in grid for seed in seeds]
+    what = ("learn + optimise" if args.learn
+            else f"gait {args.gait or '00,11'}, {args.cycles} cycles")
+    try:
+        with Executor(args.workers, args.scheduler, progress=False if args.quiet else None,
+                      label="sweep") as ex:
+            rows = sweep.sweep(points, ex)
+    except Interrupted as e:
+        rows = [r for _, rs in sorted(e.done) for r in rs]
+        print(f"interrupted: {len(e.done)} of {len(points)} runs done", file=sys.stderr)
+    summary = sweep.summarise(rows, names)
+    if out is not None:
+        sweep.write_rows(rows, out)
+    if args.plot and summary:
+        sweep.plot(summary, names[0], args.plot, f"{what}, {args.surface}, seeds "
+                   f"{args.seeds or args.seed}")
     if args.json:
-        print(json.dumps([r.to_dict() for r in rows], indent=1))
-    if all(r.result.startswith("failed") for r in rows):
+        print(json.dumps([sweep.jsonable(r) for r in (rows if len(seeds) == 1 else summary)],
+                         indent=1))
+    else:
+        print(f"sweep {' '.join(args.specs)}, {what}, {args.preset} body on {args.surface}, "
+              f"seed{'s ' + args.seeds if args.seeds else ' ' + str(args.seed)}")
+        _print_summary(summary, names, args.learn, len(seeds) > 1)
+        if out is not None:
+            print(f"rows: {out}")
+        if args.plot:
+            print(f"plot: {args.plot}")
+    if rows and all(r["result"].startswith("failed") for r in rows):
         raise DeviceError("every sweep run failed", "see the result column; is `make sim` fresh?")
     return 0
 
 
-def _fmt_row(r: Any) -> str:
-    return (f"{r.d_mm:6.1f} {r.rotation_deg_per_cycle:12.3f} {r.forward_mm_per_cycle:11.3f} "
-            f"{r.lateral_mm_per_cycle:11.3f} {r.cycle_s:8.3f} {r.cycles_done:6d}  {r.result}")
+def _print_summary(summary: list[dict[str, Any]], names: list[str], learn: bool,
+                   seeds: bool) -> None:
+    def width(w: int) -> int:
+        return w + 6 if seeds else w  # room for "±0.000"
+
+    def pm(r: dict[str, Any], m: str, w: int, prec: int) -> str:
+        v, s = r[m], r.get(f"{m}_std", math.nan)
+        text = f"{v:.{prec}f}" + (f"±{s:.{prec}f}" if seeds and math.isfinite(s) else "")
+        return text.rjust(width(w))
+
+    cols = " ".join(f"{n:>{max(6, len(n))}}" for n in names)
+    if learn:
+        print(f"{cols} {'task':<12} {'best gait':<14} {'cost':>{width(9)}}  seeds")
+        for r in summary:
+            vals = " ".join(f"{r[n]:{max(6, len(n))}.{_prec(r[n])}f}" for n in names)
+            share = f" ({r['gait_share']:.0%})" if seeds else ""
+            print(f"{vals} {r['task']:<12} {r['gait'] or 'stand still':<14} "
+                  f"{pm(r, 'cost', 9, 3)}  {r['ok']}/{r['seeds']}{share}")
+        return
+    print(f"{cols} {'rot_deg/cyc':>{width(12)}} {'fwd_mm/cyc':>{width(11)}} "
+          f"{'lat_mm/cyc':>{width(11)}} {'cycle_s':>{width(8)}} {'ok':>6}")
+    for r in summary:
+        vals = " ".join(f"{r[n]:{max(6, len(n))}.{_prec(r[n])}f}" for n in names)
+        print(f"{vals} {pm(r, 'rotation_deg_per_cycle', 12, 3)} "
+              f"{pm(r, 'forward_mm_per_cycle', 11, 3)} {pm(r, 'lateral_mm_per_cycle', 11, 3)} "
+              f"{pm(r, 'cycle_s', 8, 3)} {r['ok']:>3}/{r['seeds']}")
+
+
+def _prec(v: float) -> int:
+    """Decimals that show a swept value (1 for d = 4.0, more for mu = 0.68 or 1e-3)."""
+    for p in range(1, 7):
+        if abs(round(v, p) - v) < 1e-9 * max(1.0, abs(v)):
+            return p
+    return 6
