@@ -81,7 +81,7 @@ class Executor:
         else:
             n = self.workers or os.cpu_count() or 1
             self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                         dashboard_address=None, silence_logs=40)
+                                         dashboard_address=":0", silence_logs=40)
             self._client = Client(self._cluster)
         return self
 

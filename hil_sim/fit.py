@@ -299,7 +299,8 @@ def check_budget(budget: int) -> None:
 
 
 def fit(targets: list[Target], free: list[Free], budget: int, seed: int, rounds: int,
-        settle_s: float, ex: Executor, curvature: bool = True) -> FitResult:
+        settle_s: float, ex: Executor, curvature: bool = True,
+        popsize: int | None = None, sigma0: float = 0.2) -> FitResult:
     """CMA-ES over the free parameters; the best of the evaluations it made."""
     import cma
 
@@ -360,8 +361,8 @@ def fit(targets: list[Target], free: list[Free], budget: int, seed: int, rounds:
             minimize_scalar(f1, bounds=(0.0, 1.0), method="bounded",
                             options={"maxiter": budget, "xatol": 1e-3})
     else:
-        popsize = max(2, min(4 + int(3 * math.log(len(free))), budget))
-        es = cma.CMAEvolutionStrategy(u0, 0.25, {"bounds": [0.0, 1.0], "popsize": popsize,
+        popsize = popsize or max(2, min(4 + int(3 * math.log(len(free))), budget))
+        es = cma.CMAEvolutionStrategy(u0, sigma0, {"bounds": [0.0, 1.0], "popsize": popsize,
                                                  "seed": (seed % (2**31 - 2)) + 1,
                                                  "verbose": -9, "maxfevals": budget})
         while evals < budget and not es.stop():
@@ -373,6 +374,8 @@ def fit(targets: list[Target], free: list[Free], budget: int, seed: int, rounds:
             for u, learned in zip(us, per, strict=True):
                 if all(x is not None for x in learned):
                     f = score(targets, learned)
+                    if f >= FAILED:  # rank failed runs by distance: back toward the start
+                        f = FAILED * (1.0 + float(np.sum((np.asarray(u) - u0) ** 2)))
                     evals += 1
                     history.append(f)
                     if f < best_f:

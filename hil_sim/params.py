@@ -143,8 +143,9 @@ REGISTRY: list[Param] = [
         uncertain=True),
     *_p("grad_tension_n", "N", 0.5, 10.0, "tension the gradient slope refers to"),
     # friction mechanisms (per mechanism)
-    *_mech("psi_star_deg", "deg", 10.0, 45.0,
-           "capsule critical angle M1 -> M2, assumed geometry (28 deg)"),
+    *_mech("psi_star_deg", "deg", 20.0, 36.0,
+           "capsule critical angle M1 -> M2: between the tilt the other tendon's stroke "
+           "gives (~20) and its own full stroke's (~36), plant.c"),
     *_mech("psi_star_jitter_deg", "deg", 0.0, 10.0,
            "std of the effective critical angle per crossing (edge wear, dust), assumed",
            variation=True),
