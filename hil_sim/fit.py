@@ -336,57 +336,70 @@ def fit(targets: list[Target], free: list[Free], budget: int, seed: int, rounds:
     stopped = False
     ex.start_progress(budget * len(targets) + (2 * len(free) * len(targets) if curvature
                                                 else 0), "best score")
-    if len(free) == 1:  # CMA-ES needs two dimensions: scipy's bounded Brent search
-        from scipy.optimize import minimize_scalar
 
-        class _Stop(Exception):
-            pass
+    def search() -> None:
+        nonlocal best_u, best_f, best_l, evals, stopped
+        if len(free) == 1:  # CMA-ES needs two dimensions: scipy's bounded Brent search
+            from scipy.optimize import minimize_scalar
 
-        def f1(x: float) -> float:
-            nonlocal best_u, best_f, best_l, evals, stopped
-            if evals >= budget:
-                raise _Stop
-            per, stopped = run([[x]])
-            if stopped or any(r is None for r in per[0]):
-                raise _Stop
-            f = score(targets, per[0])
-            evals += 1
-            history.append(f)
-            if f < best_f:
-                best_u, best_f, best_l = [x], f, per[0]
-            ex.best = min(ex.best, best_f)
-            return f
+            class _Stop(Exception):
+                pass
 
-        with contextlib.suppress(_Stop):
-            minimize_scalar(f1, bounds=(0.0, 1.0), method="bounded",
-                            options={"maxiter": budget, "xatol": 1e-3})
-    else:
-        popsize = popsize or max(2, min(4 + int(3 * math.log(len(free))), budget))
-        es = cma.CMAEvolutionStrategy(u0, sigma0, {"bounds": [0.0, 1.0], "popsize": popsize,
-                                                 "seed": (seed % (2**31 - 2)) + 1,
-                                                 "verbose": -9, "maxfevals": budget})
-        while evals < budget and not es.stop():
-            us = es.ask()
-            if evals + len(us) > budget and evals > 0:
-                break
-            per, stopped = run([list(u) for u in us])
-            fs = []
-            for u, learned in zip(us, per, strict=True):
-                if all(x is not None for x in learned):
-                    f = score(targets, learned)
-                    if f >= FAILED:  # rank failed runs by distance: back toward the start
-                        f = FAILED * (1.0 + float(np.sum((np.asarray(u) - u0) ** 2)))
-                    evals += 1
-                    history.append(f)
-                    if f < best_f:
-                        best_u, best_f, best_l = list(u), f, learned
-                    fs.append(f)
-            ex.best = min(ex.best, best_f)
-            if stopped:
-                break
-            es.tell(us, fs)
+            def f1(x: float) -> float:
+                nonlocal best_u, best_f, best_l, evals, stopped
+                if evals >= budget:
+                    raise _Stop
+                per, stopped = run([[x]])
+                if stopped or any(r is None for r in per[0]):
+                    raise _Stop
+                f = score(targets, per[0])
+                evals += 1
+                history.append(f)
+                if f < best_f:
+                    best_u, best_f, best_l = [x], f, per[0]
+                ex.best = min(ex.best, best_f)
+                return f
+
+            with contextlib.suppress(_Stop):
+                minimize_scalar(f1, bounds=(0.0, 1.0), method="bounded",
+                                options={"maxiter": budget, "xatol": 1e-3})
+        else:
+            lam = popsize or max(2, min(4 + int(3 * math.log(len(free))), budget))
+            es = cma.CMAEvolutionStrategy(u0, sigma0, {"bounds": [0.0, 1.0], "popsize": lam,
+                                                     "seed": (seed % (2**31 - 2)) + 1,
+                                                     "verbose": -9, "maxfevals": budget})
+            while evals < budget and not es.stop():
+                us = es.ask()
+                if evals + len(us) > budget and evals > 0:
+                    break
+                per, stopped = run([list(u) for u in us])
+                fs = []
+                for u, learned in zip(us, per, strict=True):
+                    if all(x is not None for x in learned):
+                        f = score(targets, learned)
+                        if f >= FAILED:  # rank failed runs by distance: back toward the start
+                            f = FAILED * (1.0 + float(np.sum((np.asarray(u) - u0) ** 2)))
+                        evals += 1
+                        history.append(f)
+                        if f < best_f:
+                            best_u, best_f, best_l = list(u), f, learned
+                        fs.append(f)
+                ex.best = min(ex.best, best_f)
+                if stopped:
+                    break
+                es.tell(us, fs)
+
+    try:
+        search()
+    except KeyboardInterrupt:  # outside a map (the optimiser's own step): keep the best
+        stopped = True
     if best_l is None:
         raise KeyboardInterrupt  # stopped before any candidate finished
+    if best_f >= FAILED:
+        err = next((x.get("error") for x in best_l if not x.get("ok")), "?")
+        raise DeviceError(f"every learning run of the fit failed (e.g. {err})",
+                          "check the targets' presets and --set values with `manduca demo "
+                          "--preset ...`")
     res = FitResult(free, values_of(best_u), best_f, evals, best_l, interrupted=stopped,
                     history=history)
     if curvature and not stopped:

@@ -208,3 +208,49 @@ def test_parse_target_reads_the_preset_from_the_spec(good_target: Path) -> None:
     assert (t.robot, t.surface, t.resolved.params["d_mm"]) == ("i-shape", "carpet", 56.0)
     with pytest.raises(UsageError):
         fit.check_budget(0)
+
+
+# ------------------------------------------------------------------ Ctrl-C, one parameter
+
+class InProcess:
+    """The executor's interface without Dask: maps in this process; the ``stop_at``-th
+    map is cut by a Ctrl-C after half its items."""
+
+    def __init__(self, stop_at: int | None = None) -> None:
+        self.calls = 0
+        self.stop_at = stop_at
+        self.best = float("inf")
+
+    def start_progress(self, total: int | None, what: str = "best") -> None:
+        pass
+
+    def map(self, fn, items):  # noqa: ANN001, ANN201 - the Executor.map signature
+        from hil_sim.executor import Interrupted
+
+        self.calls += 1
+        items = list(items)
+        if self.calls == self.stop_at:
+            raise Interrupted([(i, fn(x)) for i, x in enumerate(items[:len(items) // 2])])
+        return [fn(x) for x in items]
+
+
+def test_ctrl_c_keeps_the_best_so_far(good_target: Path) -> None:
+    t = fit.parse_target(f"{good_target}@midline-s")
+    free = fit.free_parameters(["psi_star_deg", "channel_mu"], [t])
+    ex = InProcess(stop_at=3)
+    res = fit.fit([t], free, 40, 1, 1, 0.3, ex)
+    assert res.interrupted and ex.calls == 3
+    lam = 4 + int(3 * np.log(2))
+    assert res.evaluations == 2 * lam + lam // 2  # two generations and half the third
+    assert res.score == min(res.history)
+    assert res.sigma == {}  # no curvature after a Ctrl-C
+    assert all(free_p.param.lo <= res.values[free_p.param.name] <= free_p.param.hi
+               for free_p in free)
+
+
+def test_one_free_parameter_uses_a_bounded_scalar_search(good_target: Path) -> None:
+    t = fit.parse_target(f"{good_target}@midline-s")
+    free = fit.free_parameters(["psi_star_deg"], [t])
+    res = fit.fit([t], free, 6, 1, 1, 0.3, InProcess(), curvature=False)
+    assert res.evaluations == 6 and len(res.history) == 6
+    assert 20.0 <= res.values["psi_star_deg"] <= 36.0
