@@ -41,7 +41,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("demo", help="learn, optimise and run gaits on the emulator",
                        description=DESCRIPTION,
                        formatter_class=argparse.RawDescriptionHelpFormatter,
-                       epilog="Example: manduca demo --preset i-shape --surface table --seed 2")
+                       epilog="Examples:\n"
+                       "  manduca demo --preset i-shape --surface table --seed 2\n"
+                       "  manduca demo --preset fitted.toml --set mu_soft=0.6")
     p.add_argument("--preset", default="midline-s",
                    help="robot preset or preset FILE.toml (default midline-s)")
     p.add_argument("--surface", default="table", help="surface (default table)")

@@ -22,6 +22,10 @@ RUN_EXAMPLES = """examples:
   manduca sim --preset i-shape --surface carpet --speed 20 --seed 7
   manduca sim --tcp 5760                        also serve socket://127.0.0.1:5760
   manduca sim presets                           list robots and surfaces
+  manduca sim --preset fitted.toml --set mu_soft=0.6
+                                                a preset file with one value changed
+  manduca sim params                            the parameters --set, sweep and fit accept
+  manduca sim fit robot.json@i-shape --out fitted.toml     calibrate to a robot's rewards
   manduca sim sweep d=4:56:4 --gait 00,11 --plot rotation.png
 
 It prints two lines a script can parse, then runs until Ctrl-C:
@@ -183,8 +187,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"manduca-sim: observer {host}:{port}", flush=True)
         if emu.tcp_url:
             print(f"manduca-sim: tcp {emu.tcp_url}", flush=True)
+        sets = "".join(f", {k}={v:g}" for k, v in args.set_values.items())
         print(f"manduca-sim: {args.preset} on {args.surface}, seed {args.seed}, "
-              f"{emu.resolved.voltage:g} V, speed {args.speed:g}x; Ctrl-C stops",
+              f"{emu.resolved.voltage:g} V{sets}, speed {args.speed:g}x; Ctrl-C stops",
               file=sys.stderr, flush=True)
         _serve(emu, args.duration)
     except KeyboardInterrupt:
