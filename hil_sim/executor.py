@@ -74,7 +74,7 @@ class Executor:
                          "distributed.logging.distributed": "error"})
         if self.scheduler:
             try:
-                self._client = Client(self.scheduler, timeout="10s")
+                self._client = Client(self.scheduler, timeout="5s")
             except OSError as e:
                 raise UsageError(f"--scheduler {self.scheduler}: cannot connect ({e})",
                                  "is `dask scheduler` running there?") from None

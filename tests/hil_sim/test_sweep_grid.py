@@ -103,3 +103,22 @@ def test_bad_sweep_input_is_one_line(argv: list[str], words: list[str],
 def test_parse_grid_refuses_nothing() -> None:
     with pytest.raises(UsageError, match="nothing to sweep"):
         sweep.parse_grid([])
+
+
+def test_an_existing_cluster_runs_the_sweep(real_lib: str, capsys: pytest.CaptureFixture[str]
+                                            ) -> None:
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                      dashboard_address=":0") as cluster:
+        code, out, err = run(capsys, "sim", "sweep", "d=4,56", "--cycles", "1", "--quiet",
+                             "--json", "--scheduler", cluster.scheduler_address)
+    assert code == 0, err
+    rows = json.loads(out)
+    assert [r["d_mm"] for r in rows] == [4.0, 56.0] and all(r["result"] == "ok" for r in rows)
+
+
+def test_an_unreachable_scheduler_is_one_line(capsys: pytest.CaptureFixture[str]) -> None:
+    code, _, err = run(capsys, "sim", "sweep", "d=4", "--scheduler", "tcp://127.0.0.1:9")
+    assert code == 2
+    assert_one_error(err, "cannot connect")
