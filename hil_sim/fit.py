@@ -204,6 +204,24 @@ def evaluate(job: Job) -> dict[str, Any]:
     return out
 
 
+def pool(results: list[dict[str, Any] | None]) -> dict[str, Any] | None:
+    """The learning runs of one candidate and target at several seeds as one: the mean of
+    the means and the root mean square of the std (None if any is missing, the first
+    failure if any failed)."""
+    if any(r is None for r in results):
+        return None
+    failed = [r for r in results if r is not None and not r.get("ok")]
+    if failed or len(results) == 1:
+        return failed[0] if failed else results[0]
+    out: dict[str, Any] = {"ok": True, "key": results[0]["key"], "seeds": len(results),
+                           "T": {a: np.mean([r["T"][a] for r in results], axis=0).tolist()
+                                 for a in AXES}}
+    if all("std" in r for r in results):
+        out["std"] = {a: np.sqrt(np.mean(np.square([r["std"][a] for r in results]), axis=0)
+                                 ).tolist() for a in AXES}
+    return out
+
+
 def with_values(target: Target, values: dict[str, float]) -> presets.Resolved:
     res = target.resolved
     return presets.Resolved(res.robot, res.surface, res.voltage,
@@ -300,8 +318,10 @@ def check_budget(budget: int) -> None:
 
 def fit(targets: list[Target], free: list[Free], budget: int, seed: int, rounds: int,
         settle_s: float, ex: Executor, curvature: bool = True,
-        popsize: int | None = None, sigma0: float = 0.2) -> FitResult:
-    """CMA-ES over the free parameters; the best of the evaluations it made."""
+        popsize: int | None = None, sigma0: float = 0.2,
+        seeds: list[int] | None = None) -> FitResult:
+    """CMA-ES over the free parameters; the best of the evaluations it made. With
+    ``seeds``, each evaluation learns at every seed and pools them (``pool``)."""
     import cma
 
     check_budget(budget)
@@ -311,9 +331,12 @@ def fit(targets: list[Target], free: list[Free], budget: int, seed: int, rounds:
     def values_of(u: Any) -> dict[str, float]:
         return {f.param.name: f.from_unit(x) for f, x in zip(free, u, strict=True)}
 
+    run_seeds = list(seeds) if seeds else [seed]
+    ns = len(run_seeds)
+
     def jobs(us: list[Any]) -> list[Job]:
-        return [Job(with_values(t, values_of(u)), seed, rounds, settle_s, (c, ti))
-                for c, u in enumerate(us) for ti, t in enumerate(targets)]
+        return [Job(with_values(t, values_of(u)), s, rounds, settle_s, (c, ti))
+                for c, u in enumerate(us) for ti, t in enumerate(targets) for s in run_seeds]
 
     def run(us: list[Any]) -> tuple[list[list[dict[str, Any]]], bool]:
         """The learned results per candidate (None for those a Ctrl-C cut off)."""
@@ -322,11 +345,12 @@ def fit(targets: list[Target], free: list[Free], budget: int, seed: int, rounds:
             flat = ex.map(evaluate, jobs(us))
             stopped = False
         except Interrupted as e:
-            flat = [None] * (len(us) * nt)
+            flat = [None] * (len(us) * nt * ns)
             for i, r in e.done:
                 flat[i] = r
             stopped = True
-        per = [flat[c * nt:(c + 1) * nt] for c in range(len(us))]
+        pooled = [pool(flat[k * ns:(k + 1) * ns]) for k in range(len(us) * nt)]
+        per = [pooled[c * nt:(c + 1) * nt] for c in range(len(us))]
         return per, stopped
 
     u0 = [f.to_unit(f.x0) for f in free]
@@ -334,8 +358,8 @@ def fit(targets: list[Target], free: list[Free], budget: int, seed: int, rounds:
     history: list[float] = []
     evals = 0
     stopped = False
-    ex.start_progress(budget * len(targets) + (2 * len(free) * len(targets) if curvature
-                                                else 0), "best score")
+    ex.start_progress(ns * len(targets) * (budget + (2 * len(free) if curvature else 0)),
+                      "best score")
 
     def search() -> None:
         nonlocal best_u, best_f, best_l, evals, stopped

@@ -22,7 +22,7 @@ FIT_EXAMPLES = """examples:
   manduca sim fit runs/table-1/rewards.json@i-shape --budget 200 --out fitted.toml
   manduca sim fit a.json@i-shape b.json@midline-s c.json@simple-s --out fitted/ \\
       --params body_ei_plan_nmm2,channel_mu,mu_soft --budget 400 --json fit.json
-  manduca sim fit robot.json@i-shape:carpet --workers 8 --out carpet.toml
+  manduca sim fit robot.json@i-shape:carpet --workers 8 --seeds 1:4 --out carpet.toml
   manduca sim fit robot.json --scheduler tcp://10.0.0.5:8786 --budget 2000 --out f.toml
 
 Each evaluation learns --rounds Euler rounds on the emulator through the real
@@ -68,6 +68,9 @@ def register(ssub: Any) -> None:
     fp.add_argument("--budget", type=int, default=DEFAULT_BUDGET, metavar="N",
                     help=f"parameter sets to evaluate (default {DEFAULT_BUDGET})")
     fp.add_argument("--seed", type=int, default=1, help="emulator and optimiser seed (1)")
+    fp.add_argument("--seeds", default=None, metavar="A:B|S,S,...",
+                    help="learn each evaluation at several emulator seeds and pool them (the "
+                    "mean of the means): a fit less tied to one virtual floor; costs x seeds")
     fp.add_argument("--rounds", type=int, default=DEFAULT_ROUNDS,
                     help=f"Euler rounds per evaluation (default {DEFAULT_ROUNDS})")
     fp.add_argument("--settle", type=float, default=0.3, help="settle time, device s (0.3)")
@@ -139,6 +142,9 @@ def _check(args: argparse.Namespace) -> tuple[list[Any], list[Any]]:
                              "create it first")
     if args.json:
         check_output_file(args.json, "--json")
+    from hil_sim.sweep import parse_seeds
+
+    args.seed_list = parse_seeds(args.seeds) if args.seeds is not None else None
     sets = params.parse_sets(args.sets, args.spread)
     targets = [fit.parse_target(spec, sets) for spec in args.targets]
     names = {t.name for t in targets}
@@ -170,17 +176,19 @@ def cmd_fit(args: argparse.Namespace) -> int:
     console = Console(stderr=True)
     console.print(f"fitting {', '.join(f.param.name for f in free)} to "
                   f"{len(targets)} target(s), budget {args.budget}, {args.rounds} rounds per "
-                  f"evaluation, seed {args.seed}")
+                  f"evaluation, seed{'s ' + args.seeds if args.seeds else ' ' + str(args.seed)}")
     try:
         with Executor(args.workers, args.scheduler, progress=None if not args.quiet else False,
                       label="fit") as ex:
-            res = fit.fit(targets, free, args.budget, args.seed, args.rounds, args.settle, ex)
+            res = fit.fit(targets, free, args.budget, args.seed, args.rounds, args.settle, ex,
+                          seeds=args.seed_list)
     except KeyboardInterrupt:
         raise UsageError("the fit was interrupted before any evaluation finished",
                          "nothing was written; run it again") from None
     if res.interrupted:
         console.print("[yellow]interrupted: writing the best parameters so far[/]")
     rep = fit_report.report_json(targets, res, args.rounds, args.seed, command)
+    rep["seeds"] = args.seed_list or [args.seed]
     written = fit_report.write_outputs(targets, res, Path(args.out), command)
     if args.json:
         Path(args.json).write_text(json.dumps(rep, indent=1) + "\n", encoding="utf-8")

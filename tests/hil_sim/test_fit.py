@@ -153,6 +153,7 @@ def good_target(tmp_path: Path, real_lib: str) -> Path:
     (["--set", "channel_mu=5"], ["out of range", "0.05..0.6"]),
     (["--set", "channel_mu=0.3", "--params", "channel_mu"], ["both fitted"]),
     (["--spread", "9"], ["--spread"]),
+    (["--seeds", "3:1"], ["backwards"]),
 ])
 def test_bad_options_write_nothing(good_target: Path, tmp_path: Path, extra: list[str],
                                    words: list[str], capsys: pytest.CaptureFixture[str]) -> None:
@@ -254,3 +255,14 @@ def test_one_free_parameter_uses_a_bounded_scalar_search(good_target: Path) -> N
     res = fit.fit([t], free, 6, 1, 1, 0.3, InProcess(), curvature=False)
     assert res.evaluations == 6 and len(res.history) == 6
     assert 20.0 <= res.values["psi_star_deg"] <= 36.0
+
+
+def test_seeds_pool_as_mean_of_means_and_rms_std() -> None:
+    a = {"ok": True, "key": (0, 0), "T": {ax: [[1.0, 2.0]] for ax in ("Tx", "Ty", "Ttheta")},
+         "std": {ax: [[3.0, 0.0]] for ax in ("Tx", "Ty", "Ttheta")}}
+    b = {"ok": True, "key": (0, 0), "T": {ax: [[3.0, 2.0]] for ax in ("Tx", "Ty", "Ttheta")},
+         "std": {ax: [[4.0, 0.0]] for ax in ("Tx", "Ty", "Ttheta")}}
+    p = fit.pool([a, b])
+    assert p["T"]["Tx"] == [[2.0, 2.0]] and p["std"]["Ty"][0][0] == pytest.approx(12.5 ** 0.5)
+    bad = {"ok": False, "error": "stall", "key": (0, 0)}
+    assert fit.pool([a, bad]) is bad and fit.pool([a, None]) is None and fit.pool([a]) is a
