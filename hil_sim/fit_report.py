@@ -43,7 +43,10 @@ def preset_text(target: Target, learned: dict[str, Any], res: FitResult, command
     from . import params as registry
 
     values = registry.apply_values(merged, res.values)
-    for fld in fitted_fields:
+    held: dict[str, list[str]] = {}
+    for name in target.resolved.sets:  # --set during the fit: part of the fitted robot
+        held.setdefault(registry.get(name).field, []).append(name)
+    for fld in [*fitted_fields, *held]:
         (surface_params if fld in presets.SURFACE_KEYS else robot_params)[fld] = values[fld]
     lines = [
         f"# Robot preset fitted by `manduca sim fit` (hil_sim/fit.py), {time.strftime('%Y-%m-%d')}",
@@ -61,11 +64,11 @@ def preset_text(target: Target, learned: dict[str, Any], res: FitResult, command
               'kind = "robot"',
               f'summary = {_toml_str(base.summary + ", fitted to " + target.path.name)}',
               "", "[params]"]
-    lines += _table(robot_params, fitted_fields, res)
+    lines += _table(robot_params, fitted_fields, res, held, target.resolved.sets)
     if surface_params:
         lines += ["", f"# fitted surface values: applied over the surface preset '{surface}' "
                   "only", f"[surface_params.{surface}]"]
-        lines += _table(surface_params, fitted_fields, res)
+        lines += _table(surface_params, fitted_fields, res, held, target.resolved.sets)
     return "\n".join(lines) + "\n"
 
 
@@ -73,19 +76,22 @@ def _toml_str(s: str) -> str:
     return '"' + s.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-def _table(values: dict[str, Any], fitted: dict[str, list[str]], res: FitResult) -> list[str]:
+def _table(values: dict[str, Any], fitted: dict[str, list[str]], res: FitResult,
+           held: dict[str, list[str]], sets: dict[str, float]) -> list[str]:
     by_name = {f.param.name: f for f in res.free}
     out = []
     for key, v in values.items():
         line = f"{key} = {_toml_value(v)}"
+        notes = [f"{name} held at {sets[name]:g} by --set during the fit"
+                 for name in held.get(key, [])]
         if key in fitted:
-            notes = []
             for name in fitted[key]:
                 f = by_name[name]
                 sig = res.sigma.get(name)
                 pm = f" +- {sig:.3g}" if sig is not None else " (uncertainty unknown)"
                 notes.append(f"{name} fitted {res.values[name]:.6g}{pm} {f.param.unit}, range "
                              f"{f.param.range_text}, start {f.x0:g}")
+        if notes:
             line += "  # " + "; ".join(notes)
         out.append(line)
     return out

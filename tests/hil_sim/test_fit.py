@@ -266,3 +266,17 @@ def test_seeds_pool_as_mean_of_means_and_rms_std() -> None:
     assert p["T"]["Tx"] == [[2.0, 2.0]] and p["std"]["Ty"][0][0] == pytest.approx(12.5 ** 0.5)
     bad = {"ok": False, "error": "stall", "key": (0, 0)}
     assert fit.pool([a, bad]) is bad and fit.pool([a, None]) is None and fit.pool([a]) is a
+
+
+def test_held_values_go_into_the_fitted_preset(good_target: Path, tmp_path: Path,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "f.toml"
+    code, _, err = run(capsys, "sim", "fit", f"{good_target}@midline-s", "--params",
+                       "psi_star_deg", "--set", "mu_var=0.05", "--budget", "2", "--rounds", "1",
+                       "--workers", "1", "--quiet", "--out", str(out))
+    assert code == 0, err
+    text = out.read_text()
+    assert "mu_var held at 0.05 by --set" in text and "psi_star_deg fitted" in text
+    r = presets.resolve(str(out), "table")
+    assert r.params["mu_var"] == 0.05 and presets.resolve(str(out), "carpet").params[
+        "mu_var"] == presets.load("carpet", "surface").params["mu_var"]
