@@ -272,7 +272,7 @@ def test_held_values_go_into_the_fitted_preset(good_target: Path, tmp_path: Path
                                                capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "f.toml"
     code, _, err = run(capsys, "sim", "fit", f"{good_target}@midline-s", "--params",
-                       "psi_star_deg", "--set", "mu_var=0.05", "--budget", "2", "--rounds", "1",
+                       "psi_star_deg", "--set", "mu_var=0.05", "--budget", "2", "--rounds", "2",
                        "--workers", "1", "--quiet", "--out", str(out))
     assert code == 0, err
     text = out.read_text()
