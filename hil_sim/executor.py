@@ -85,10 +85,6 @@ class Executor:
             self._client = Client(self._cluster)
         return self
 
-    @property
-    def n_workers(self) -> int:
-        return len(self._client.scheduler_info().get("workers", {})) if self._client else 0
-
     def start_progress(self, total: int | None, what: str = "best") -> None:
         """A progress bar for ``total`` evaluations over every map that follows."""
         if not self.show:
