@@ -106,7 +106,7 @@ def load(name: str, kind: str) -> Preset:
     if is_path(name):
         file = Path(name)
         if not file.is_file():
-            raise UsageError(f"preset file {name} does not exist",
+            raise UsageError(f"unknown {kind} preset '{name}': the file does not exist",
                              f"give a {kind} preset TOML file or one of: "
                              f"{', '.join(names(kind))}")
         preset = _load_file(file)

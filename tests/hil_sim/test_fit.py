@@ -180,7 +180,7 @@ def test_bad_targets_write_nothing(good_target: Path, tmp_path: Path,
         ([str(junk)], ["junk.json"]),
         ([f"{good_target}@o-shape"], ["unknown robot preset 'o-shape'"]),
         ([f"{good_target}@midline-s:ice"], ["unknown surface preset 'ice'"]),
-        ([f"{good_target}@{tmp_path / 'nope.toml'}"], ["nope.toml does not exist"]),
+        ([f"{good_target}@{tmp_path / 'nope.toml'}"], ["nope.toml': the file does not exist"]),
         ([f"{good_target}@midline-s", f"{good_target}@midline-s"], ["need a folder"]),
     ]
     for targets, words in cases:
