@@ -84,7 +84,7 @@ class SimParams(C.Structure):
         ("motor_offset_mm", C.c_double),
         # lateral normal-force gradient
         ("grad_d_zero_mm", C.c_double),
-        ("grad_per_mm", C.c_double),
+        ("grad_extreme", C.c_double),
         ("grad_tension_n", C.c_double),
         # friction mechanisms
         ("mech_type", _I2),
@@ -95,6 +95,9 @@ class SimParams(C.Structure):
         ("surface", C.c_int),
         ("mu", C.c_double * SIM_MAT_COUNT),
         ("mu_lateral_df", C.c_double),
+        ("mu_lat_ratio", _D2),
+        ("mu_nap_ratio", C.c_double),
+        ("nap_dir_deg", C.c_double),
         ("mu_var", C.c_double),
         ("mu_var_len_mm", C.c_double),
         # sensors
@@ -106,6 +109,16 @@ class SimParams(C.Structure):
         ("watchdog_ms", C.c_double),
         ("brownout_ms", C.c_double),
         ("apply_factory_defaults", C.c_int),
+        # in-plane compliance
+        ("body_ei_plan_nmm2", C.c_double),
+        # trial-to-trial variation
+        ("spread", C.c_double),
+        ("mu_end_var", C.c_double),
+        ("mu_seat_var", C.c_double),
+        ("psi_star_jitter_deg", C.c_double),
+        ("channel_mu_var", C.c_double),
+        ("channel_mu_len_mm", C.c_double),
+        ("backlash_deg", C.c_double),
     ]
 
 

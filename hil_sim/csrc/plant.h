@@ -47,6 +47,7 @@ typedef struct {
     uint64_t seed;
     plant_motor_t motor[SIM_MECHS];
     /* tendons and body */
+    double gear_out[SIM_MECHS];    /* gearhead output angle, rad (motor / ratio within the play) */
     double wound_mm[SIM_MECHS];    /* tendon wound on the pulley from rest */
     double wound_rate[SIM_MECHS];  /* mm/s */
     double s_mm[SIM_MECHS];        /* body shortening along each tendon path */
@@ -72,6 +73,18 @@ typedef struct {
     double tip_x_prev[SIM_MECHS][2]; /* capsule position and velocity along robot x (lagged) */
     double acc_lp[SIM_MECHS];      /* its acceleration, mm/s^2 */
     double mount_pitch[SIM_MECHS], mount_roll[SIM_MECHS];
+    /* plan view (plant_plan.c): the front contact relative to the rear one, in the frame
+     * of the body's midpoint: lateral shear and relative yaw from in-plane bending */
+    double plan_dy, plan_dphi;     /* mm, rad */
+    double pending_rel[3];         /* relative motion too small to solve yet (dc, dy, dphi) */
+    double ecc[SIM_MECHS];         /* lateral centre of pressure of each contact, mm */
+    /* trial-to-trial variation (plant_vary.c) */
+    prng_t vrng;                   /* its own generator: the other draws stay as they were */
+    double seat[SIM_MECHS];        /* friction factor of each contact since it last re-seated */
+    double end_mu[SIM_MECHS];      /* each capsule's own friction factor (this robot's make) */
+    double psi_thr[SIM_MECHS];     /* effective critical angle of the next crossing, rad */
+    double chan_off[SIM_MECHS];    /* where this stroke's channel-friction field starts, mm */
+    int stroke_dir[SIM_MECHS];     /* +1 winding, -1 releasing, 0 not yet moved */
     uint64_t ticks;
 } plant_t;
 

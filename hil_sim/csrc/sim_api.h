@@ -93,8 +93,10 @@ typedef struct {
                                   the capsule's tendon-exit edge side, mirrored at the front) */
     /* --- lateral normal-force gradient (paper: static stress analysis) */
     double grad_d_zero_mm;     /* d with zero gradient (paper: ~37) */
-    double grad_per_mm;        /* lateral pressure slope across a contact (-1..1, 1 = one edge
-                                  unloaded) per mm of (d - d_zero), at grad_tension_n */
+    double grad_extreme;       /* lateral pressure slope across a contact (1 = one edge just
+                                  unloaded) of the extreme designs d = exit_edge and
+                                  d = width - exit_edge, at grad_tension_n; linear in d between
+                                  them and d_zero */
     double grad_tension_n;     /* tendon tension (motor side) of that slope, N; it is linear in
                                   the tension, as the linear static analysis */
     /* --- friction mechanisms, per mechanism */
@@ -108,6 +110,12 @@ typedef struct {
     int surface;               /* enum sim_surface (label only) */
     double mu[SIM_MAT_COUNT];  /* static = kinetic (quasi-static), per material */
     double mu_lateral_df;      /* directional friction: sideways (rollers slide), any state */
+    double mu_lat_ratio[2];    /* virtual grip: sideways / lengthwise friction of the [soft pad,
+                                  hard edge] (friction tensor of a textured contact) */
+    double mu_nap_ratio;       /* pile surfaces: friction sliding with the nap / against it
+                                  (directional friction effect of pile fabrics; 1 = none) */
+    double nap_dir_deg;        /* world direction the nap lies toward (sliding that way is
+                                  easier), deg anticlockwise from the robot's start heading */
     double mu_var;             /* relative std of the surface's friction field (0..0.5) */
     double mu_var_len_mm;      /* correlation length of that field, mm */
     /* --- sensors */
@@ -120,6 +128,21 @@ typedef struct {
     double brownout_ms;        /* how long an injected brownout holds the MCU in reset, ms */
     int apply_factory_defaults;/* 1: after every app_init, app_set_param mech_type, psi_star,
                                   preferred_dir, tendon_travel from this struct */
+    /* --- in-plane (plan-view) compliance of the body: the tendon path's lateral offset
+       bends the body in plan view (plant_plan.c) */
+    double body_ei_plan_nmm2;  /* in-plane bending stiffness E*I_z of the body, N mm^2 */
+    /* --- trial-to-trial variation (plant_vary.c); every one is scaled by `spread` */
+    double spread;             /* 0 = deterministic plant, 1 = the default variation */
+    double mu_end_var;         /* relative std of each capsule's own friction (pads and edges
+                                  are never made alike), drawn once per robot (seed), 0..0.5 */
+    double mu_seat_var;        /* relative std of a contact's friction each time it re-seats
+                                  (material change / landing on a new spot), 0..0.5 */
+    double psi_star_jitter_deg;/* std of the capsule's effective critical angle per crossing,
+                                  deg (edge micro-geometry, pad compliance) */
+    double channel_mu_var;     /* relative std of the channel friction along the tendon, 0..0.5 */
+    double channel_mu_len_mm;  /* correlation length of that along the tendon's travel, mm */
+    double backlash_deg;       /* gearhead backlash at its output, deg (dead band on reversal;
+                                  mechanics, not scaled by spread) */
 } sim_params_t;
 
 /* ------------------------------------------------------------------ ground truth */
@@ -164,8 +187,10 @@ enum sim_inject_kind {
     SIM_INJ_BROWNOUT = 7,      /* supply dips: MCU held in reset for brownout_ms, then app_init
                                   with HAL_RESET_BROWNOUT; RAM, UART queues, encoders cleared */
     SIM_INJ_CLEAR = 8,         /* mech < 0: clear every fault; else that mechanism's faults */
-    SIM_INJ_I2C_STUCK = 9,     /* the accelerometers' bus is stuck (SDA held low): every
-                                  transfer times out in the port; survives MCU resets */
+    SIM_INJ_I2C_STUCK = 9,     /* the accelerometers' bus is stuck (a device holds SDA low);
+                                  value = SCL clocks (1..9) after which it lets go, so the
+                                  port's recovery frees it; 0 = held until SIM_INJ_CLEAR.
+                                  Survives MCU resets */
 };
 
 #define SIM_FAULT_ACCEL_NACK(m)   (1u << (0 + 8 * (m)))
