@@ -91,6 +91,12 @@ def _mech(field: str, unit: str, lo: float, hi: float, source: str, **kw: Any) -
     return out
 
 
+def _lat_ratio() -> list[Param]:
+    return [Param(f"mu_lat_ratio_{m}", "mu_lat_ratio", i, "", 0.3, 1.5,
+                  f"sideways / lengthwise friction of the {what} (friction tensor), assumed")
+            for i, (m, what) in enumerate((("soft", "soft pad"), ("hard", "hard edge")))]
+
+
 def _mu() -> list[Param]:
     ranges = {"soft": (0.3, 1.2, True, "TangoPlus pad on the surface; paper 0.68 on the table"),
               "hard": (0.1, 0.6, True, "VeroClear edge on the surface; paper 0.28 on the table"),
@@ -121,8 +127,8 @@ REGISTRY: list[Param] = [
         variation=True),
     *_p("channel_mu_len_mm", "mm", 0.5, 20.0,
         "correlation length of that scatter (print layers to channel bends), assumed"),
-    *_p("backlash_deg", "deg", 0.0, 10.0, "gearhead backlash at the output, GP 10 A class ~1-3",
-        variation=True),
+    *_p("backlash_deg", "deg", 0.0, 10.0,
+        "gearhead backlash at the output, GP 10 A class ~1-3 (mechanics, not scaled by spread)"),
     # body and capsules
     *_p("d_mm", "mm", 0.0, 60.0, "tendon attachment from the opposite edge (geometry)"),
     *_p("attach_len_mm", "mm", 40.0, 135.0, "tendon attachment along the length (geometry)"),
@@ -138,9 +144,9 @@ REGISTRY: list[Param] = [
     *_p("motor_offset_mm", "mm", -15.0, 15.0, "lateral offset of the motor mass in its capsule"),
     # lateral normal-force gradient
     *_p("grad_d_zero_mm", "mm", 20.0, 50.0, "paper's static stress analysis: zero near d = 37"),
-    *_p("grad_per_mm", "1/mm", 0.0, 0.06,
-        "lateral pressure slope per mm of (d - d_zero) at grad_tension_n, assumed",
-        uncertain=True),
+    *_p("grad_extreme", "", 0.1, 1.5,
+        "lateral pressure slope of the extreme designs at grad_tension_n (1 = an edge just "
+        "unloaded), assumed", uncertain=True),
     *_p("grad_tension_n", "N", 0.5, 10.0, "tension the gradient slope refers to"),
     # friction mechanisms (per mechanism)
     *_mech("psi_star_deg", "deg", 20.0, 36.0,
@@ -153,10 +159,17 @@ REGISTRY: list[Param] = [
     # surface
     *_mu(),
     *_p("mu_lateral_df", "", 0.1, 1.2, "sideways drag of the directional-friction rollers"),
+    *_lat_ratio(),
+    *_p("mu_nap_ratio", "", 0.2, 1.0,
+        "pile: friction with the nap / against it (1 = no lay; cut pile ~0.7), assumed"),
+    *_p("nap_dir_deg", "deg", -180.0, 180.0, "world direction the nap lies toward"),
     *_p("mu_var", "", 0.0, 0.5, "relative std of the floor's friction field", variation=True),
     *_p("mu_var_len_mm", "mm", 1.0, 100.0, "correlation length of that field"),
     *_p("mu_seat_var", "", 0.0, 0.5,
         "relative std of a contact's friction each time it re-seats, assumed", variation=True),
+    *_p("mu_end_var", "", 0.0, 0.5,
+        "relative std of each capsule's own friction, drawn once per robot (seed; scaled by "
+        "spread, but a robot-to-robot difference, not a trial-to-trial one)"),
     # sensors
     *_p("accel_noise_g", "g", 0.0, 0.05, "LIS3DH rms noise, datasheet class ~4 mg"),
     *_p("accel_mount_err_deg", "deg", 0.0, 5.0, "sensor mounting error std"),
@@ -221,7 +234,10 @@ def parse_sets(texts: list[str] | None, spread: float | None = None) -> dict[str
         out[p.name] = v
     if spread is not None:
         p = get("spread", "--spread")
-        out[p.name] = p.check(spread, "--spread")
+        if not (math.isfinite(spread) and p.lo <= spread <= p.hi):
+            raise UsageError(f"--spread {spread:g} is out of range",
+                             f"use {p.range_text} (0 = the deterministic plant, 1 = default)")
+        out[p.name] = float(spread)
     return out
 
 

@@ -203,4 +203,5 @@ def apply(params: dict[str, Any], struct: SimParams) -> SimParams:
     return struct
 
 
-SURFACE_KEYS = ("surface", "mu", "mu_lateral_df", "mu_var", "mu_var_len_mm")
+SURFACE_KEYS = ("surface", "mu", "mu_lateral_df", "mu_lat_ratio", "mu_nap_ratio", "nap_dir_deg",
+                "mu_var", "mu_var_len_mm")
