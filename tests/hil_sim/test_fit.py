@@ -98,7 +98,7 @@ def test_fit_recovers_a_variation_parameter_from_a_target_with_std(
     assert load(target).std is not None
     rep = tmp_path / "fit.json"
     code, _, err = run(capsys, "sim", "fit", f"{target}@i-shape", "--params", ",".join(truth),
-                       "--budget", "60", "--rounds", "4", "--seed", str(SEED), "--workers",
+                       "--budget", "90", "--rounds", "4", "--seed", str(SEED), "--workers",
                        "2", "--quiet", "--out", str(tmp_path / "f.toml"), "--json", str(rep))
     assert code == 0, err
     got = json.loads(rep.read_text())["parameters"][VARIATION]["value"]
