@@ -78,10 +78,12 @@ def register(sub: Any) -> None:
     pp.add_argument("--json", action="store_true", help="print JSON")
     pp.set_defaults(func=cmd_presets)
 
-    sp = ssub.add_parser("sweep", help="run a gait for each value of a design parameter",
+    sp = ssub.add_parser("sweep", help="run a gait (or learn) over a grid of emulator parameters",
                          description="Design sweep: run a gait (default the hop 00,11) on the "
-                         "emulator for each tendon attachment d and report rotation and "
-                         "translation per cycle (the paper's design tool, by simulation).",
+                         "emulator at each value of one or more parameters (a grid; d, the "
+                         "tendon attachment, is the paper's design tool) and report rotation "
+                         "and translation per cycle, or with --learn the best gait and its "
+                         "cost per task; several seeds give mean +- std.",
                          epilog=SWEEP_EXAMPLES,
                          formatter_class=argparse.RawDescriptionHelpFormatter)
     sp.add_argument("specs", nargs="+", metavar="SPEC", help="NAME=START:STOP:STEP or "
