@@ -15,6 +15,8 @@ from pathlib import Path
 import protocol
 from host.device import Device
 from host.link import Link
+from tests.bench.bench_protocol import pymavlink_figure
+from tests.bench.checks import check, goal
 
 Figure = tuple[str, str, str]
 
@@ -82,7 +84,8 @@ def ping_figures(n: int = 2000) -> list[Figure]:
                      f"({n} PINGs; {note})",
                      f"median {statistics.median(ms):.3f} ms, p99 {_pct(ms, 0.99):.3f} ms, "
                      f"max {ms[-1]:.2f} ms, {retries} retries",
-                     "ODrive ~5 ms, Dynamixel ~6 ms per transaction; goal median < 1 ms"))
+                     goal(statistics.median(ms) < 1.0,
+                          "ODrive ~5 ms, Dynamixel ~6 ms per transaction; goal median < 1 ms")))
     ms, retries = _ping_stats(1.0, n, _FAKE)
     out.append((f"PING round trip, pty, to a Python responder that answers at once ({n}; "
                 "the host link's own share)",
@@ -126,11 +129,12 @@ def decode_figures(n: int = 20000) -> list[Figure]:
     for i in range(0, len(wire), chunk):
         link._feed(wire[i:i + chunk])
     dt = time.perf_counter() - t0
-    assert len(sub) == n, (len(sub), link.counters)
+    check(len(sub) == n, f"the link queued {len(sub)} of {n} TELEMETRY frames "
+                         f"({link.counters})")
     return [("host decode throughput (TELEMETRY, 2 mechanisms, through the link's reader path: "
              "decode + clock + gap count + queue)",
              f"{n / dt:,.0f} frames/s ({len(wire) / dt / 1e6:.2f} MB/s)",
-             "1 kHz telemetry needs 1,000 frames/s; pymavlink parses ~100k packets/s")]
+             f"1 kHz telemetry needs 1,000 frames/s; {pymavlink_figure()}")]
 
 
 def run() -> list[Figure]:
