@@ -75,10 +75,12 @@ def report_markdown(rep: dict[str, Any], meta: dict[str, Any], plots: list[Path]
     for key, name in (("Tx", "T_x (mm)"), ("Ty", "T_y (mm)"), ("Ttheta", "T_θ (deg)")):
         out += [f"**{name}**", "", *_matrix_md(rw, key), ""]
     out += ["## Chosen gaits", "",
-            "P(beats still): how sure the learned std and trial counts make it that the gait "
-            "beats standing still (host.gaits.confidence).", "",
-            "| task | gait | cost | J_x | J_y | J_θ | P(beats still) | method |",
-            "|---|---|---|---|---|---|---|---|"]
+            "P(beats still), P(beats runner-up): how sure the learned std and trial counts "
+            "make it that the gait beats standing still, and the next best gait "
+            "(host.gaits.confidence).", "",
+            "| task | gait | cost | J_x | J_y | J_θ | P(beats still) | P(beats runner-up) "
+            "| method |",
+            "|---|---|---|---|---|---|---|---|---|"]
     for task, g in rep["gaits"].items():
         b = g["best"]
         gait = " → ".join([*b["states"], b["states"][0]]) if b["states"] else \
@@ -89,8 +91,10 @@ def report_markdown(rep: dict[str, Any], meta: dict[str, Any], plots: list[Path]
         conf = g.get("confidence")
         p = "-" if not conf else f"{conf['p_beats_still']:.3f}" + \
             ("" if conf["clear"] else " (not clear)")
+        ru = conf.get("p_beats_runner_up") if conf else None
+        pr = "-" if ru is None else f"{ru:.3f}"
         out.append(f"| {task} | {gait} | {b['cost']:+.2f} | {b['J']['x']:+.2f} | "
-                   f"{b['J']['y']:+.2f} | {b['J']['theta']:+.2f} | {p} | {how} |")
+                   f"{b['J']['y']:+.2f} | {b['J']['theta']:+.2f} | {p} | {pr} | {how} |")
     out += ["", "## Predicted against measured, per cycle", "",
             "| task | cycles | Δx mm (pred) | Δy mm (pred) | Δθ deg (pred) | x ratio | θ ratio |",
             "|---|---|---|---|---|---|---|"]

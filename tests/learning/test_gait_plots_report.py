@@ -66,3 +66,10 @@ def test_plots_and_report(learned, tmp_path):
     json.dumps(rep)  # serialisable as is
     md = report_markdown(rep, meta, pngs, run.path)
     assert "| translate+x |" in md and "![matrices](plots/matrices.png)" in md
+    # each chosen gait's row carries P(beats still) and P(beats runner-up) as computed
+    row = next(ln for ln in md.splitlines() if ln.startswith("| translate+x |"))
+    conf = gaits["translate+x"]["confidence"]
+    cells = [c.strip() for c in row.split("|")[1:-1]]
+    assert cells[6].startswith(f"{conf['p_beats_still']:.3f}"), row
+    ru = conf["p_beats_runner_up"]
+    assert cells[7] == ("-" if ru is None else f"{ru:.3f}"), row
