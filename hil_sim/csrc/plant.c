@@ -174,6 +174,7 @@ void plant_init(plant_t *pl, const sim_params_t *p, uint64_t seed)
     }
     pl->qhat[0][0] = pl->qhat[1][0] = 0.0;
     plant_vary_init(pl);
+    plant_plan_init(pl);
 }
 
 void plant_encoder_reset(plant_t *pl)

@@ -25,6 +25,7 @@
 
 #define PLANT_DT_S 0.001
 #define PLANT_CONTACT_ELEMS 8
+#define PLANT_PLAN_POINTS 27
 
 typedef struct {
     bool in1[SIM_MECHS], in2[SIM_MECHS]; /* H-bridge direction inputs */
@@ -78,6 +79,8 @@ typedef struct {
     /* plan view (plant_plan.c): the front contact relative to the rear one, in the frame
      * of the body's midpoint: lateral shear and relative yaw from in-plane bending */
     double plan_dy, plan_dphi;     /* mm, rad */
+    double plan_path_y[PLANT_PLAN_POINTS]; /* the rear tendon's lateral offset along the body */
+    double plan_tension[2], plan_ta[2];    /* the tensions the plan shape was solved for */
     double pending_rel[3];         /* relative motion too small to solve yet (dc, dy, dphi) */
     double ecc[SIM_MECHS];         /* lateral centre of pressure of each contact, mm */
     /* trial-to-trial variation (plant_vary.c) */

@@ -23,6 +23,7 @@ void plant_contact_gradients(plant_t *pl);
 void plant_contact_step(plant_t *pl, const double rel[3]);
 
 /* plant_plan.c: in-plane bending from the tendons' lateral offsets -> plan_dy, plan_dphi */
+void plant_plan_init(plant_t *pl);
 void plant_plan_step(plant_t *pl);
 
 /* plant_vary.c: the trial-to-trial variation mechanisms, all scaled by p.spread */

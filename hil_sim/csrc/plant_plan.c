@@ -23,14 +23,20 @@
 
 #include <math.h>
 
-#define PLAN_POINTS 27
-
 /* lateral position of the rear tendon at sigma (0 = its exit at the rear end) */
 static double rear_path_y(const sim_params_t *p, double sigma)
 {
     double y0 = -(0.5 * p->body_width_mm - p->exit_edge_mm), y1 = 0.5 * p->body_width_mm - p->d_mm;
     double u = sigma / p->attach_len_mm;
     return y0 + (y1 - y0) * 0.5 * (1.0 - cos(u * (TWO_PI / 2.0)));
+}
+
+void plant_plan_init(plant_t *pl)
+{
+    const sim_params_t *p = &pl->p;
+    double L = p->body_len_mm, h = L / PLANT_PLAN_POINTS;
+    for (int i = 0; i < PLANT_PLAN_POINTS; i++) pl->plan_path_y[i] = rear_path_y(p, (i + 0.5) * h);
+    pl->plan_tension[0] = pl->plan_tension[1] = -1.0; /* solve at the first step */
 }
 
 /* tension of tendon m at sigma along its channel from the motor side */
@@ -40,22 +46,32 @@ static double tension_at(const plant_t *pl, int m, double sigma)
     return pl->tension_m[m] + (pl->tension_a[m] - pl->tension_m[m]) * u;
 }
 
-/* plan curvature at arc length s (0 = rear end of the body), 1/mm */
-static double plan_kappa(const plant_t *pl, double s)
+/* plan curvature at the midpoint of piece i (s = (i + 1/2) h from the rear end), 1/mm; the
+ * front path at s is the rear path's image at L - s, the piece counted from the other end */
+static double plan_kappa(const plant_t *pl, int i, double h)
 {
     const sim_params_t *p = &pl->p;
-    double a = p->attach_len_mm, L = p->body_len_mm, k = 0.0;
-    if (s <= a) k += tension_at(pl, 0, s) * rear_path_y(p, s);
-    if (s >= L - a) k -= tension_at(pl, 1, L - s) * rear_path_y(p, L - s);
+    double a = p->attach_len_mm, L = p->body_len_mm, s = (i + 0.5) * h, k = 0.0;
+    if (s <= a) k += tension_at(pl, 0, s) * pl->plan_path_y[i];
+    if (s >= L - a) k -= tension_at(pl, 1, L - s) * pl->plan_path_y[PLANT_PLAN_POINTS - 1 - i];
     return k / p->body_ei_plan_nmm2;
 }
 
 void plant_plan_step(plant_t *pl)
 {
+    /* the shape follows the tensions: nothing to do while they hold */
+    double key[2] = {pl->tension_a[0] + 3.0 * pl->tension_m[0], pl->tension_a[1] + 3.0 * pl->tension_m[1]};
+    if (fabs(key[0] - pl->plan_tension[0]) < 1e-9 && fabs(key[1] - pl->plan_tension[1]) < 1e-9 &&
+        pl->tension_a[0] == pl->plan_ta[0] && pl->tension_a[1] == pl->plan_ta[1])
+        return;
+    pl->plan_tension[0] = key[0];
+    pl->plan_tension[1] = key[1];
+    pl->plan_ta[0] = pl->tension_a[0];
+    pl->plan_ta[1] = pl->tension_a[1];
     const sim_params_t *p = &pl->p;
-    double L = p->body_len_mm, h = L / PLAN_POINTS, phi = 0.0, y = 0.0;
-    for (int i = 0; i < PLAN_POINTS; i++) {
-        double k = plan_kappa(pl, (i + 0.5) * h);
+    double L = p->body_len_mm, h = L / PLANT_PLAN_POINTS, phi = 0.0, y = 0.0;
+    for (int i = 0; i < PLANT_PLAN_POINTS; i++) {
+        double k = plan_kappa(pl, i, h);
         y += h * sin(phi + 0.5 * k * h);
         phi += k * h;
     }
