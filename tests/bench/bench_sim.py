@@ -123,7 +123,23 @@ def _gait_factor(cycles: int = 20) -> tuple[float, float]:
         return (emu.device_time() - d0) / wall, done.fields["cycles_done"]
 
 
+def _anchor_rows() -> list[tuple[str, str, str]]:
+    """The plant before the issue #27/#32 mechanics, and spread 0, in the same run."""
+    from tests.bench.plant_anchor import ANCHOR_COMMIT, compare
+
+    f = compare()
+    rows = []
+    for m, what in (("rest", "robot at rest"), ("hop", "hop gait (8 cycles, no dwell)")):
+        was = (f"plant of {ANCHOR_COMMIT}: {f['anchor'][m]:.0f}x" if "anchor" in f
+               else f"plant of {ANCHOR_COMMIT}: not buildable here (git archive failed)")
+        rows.append((f"real-time factor, lockstep harness, {what}, default spread",
+                     f"{f['now'][m]:.0f}x", f"{was}; --spread 0: {f['now_spread0'][m]:.0f}x; "
+                     + _goal(f["now"][m])))
+    return rows
+
+
 def run() -> list[tuple[str, str, str]]:
+    anchor = _anchor_rows()
     idle = _lib_factor(moving=False)
     moving = _lib_factor(moving=True)
     runner = _runner_factor()
@@ -142,6 +158,7 @@ def run() -> list[tuple[str, str, str]]:
          "free-running factor above"),
         (f"host in the loop: real-time factor, {cycles}-cycle hop gait over the pty",
          f"{gait_factor:.0f}x", _goal(gait_factor)),
+        *anchor,
     ]
 
 
