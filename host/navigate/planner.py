@@ -1,0 +1,486 @@
+"""A* over the (x, y, θ, behaviour state) lattice; the moves are "k cycles of primitive g".
+
+The lattice: a node is a cell of ``lattice`` = (mm, degrees) and the robot's behaviour
+state; its pose is the cell's centre (the root is the exact start pose). A move from a
+node in state s is one primitive run for k cycles (k in ``CYCLES``), after one switch
+transition s -> the primitive's first state when they differ (costed and displaced by the
+learned T). It ends in the cell nearest the composed end pose. A move is allowed when the
+footprint, checked along its swept path (every transition, interpolated so that no corner
+moves more than ``SAMPLE_MM`` between checks), keeps the margin of
+``host.navigate.primitives.margin`` (it grows with the predicted uncertainty along the
+move) from every obstacle and wall. A move whose exact end pose is within ``tolerance`` of
+the goal reaches it. The cost is the total time (learned durations) or the number of
+transitions (a file without durations).
+
+The heuristic is the larger of the remaining distance and turn (less the tolerance) over
+the fastest rate any move achieves, where a move's rate counts the snap to a cell's centre
+(at most half a cell's diagonal, half a heading bin) as motion: then h(u) <= c(u, v) + h(v)
+on every move, h is consistent, and A* returns a cheapest path of the lattice
+(tests/navigate/test_planner.py checks it against a brute-force search).
+
+The search is bounded: by the search area (the arena's bounds, else the box around start
+and goal grown by ``PAD_MM``) and by ``max_nodes`` expansions. An unreachable goal is an
+``Unreachable`` with its reason: no gait turns (or moves) the robot, the inscribed disk of
+the footprint cannot get from start to goal (an obstacle closes the way), the lattice was
+searched to its end, or the bound was reached.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from scipy.spatial import ConvexHull, QhullError
+
+from host.errors import ManducaError, UsageError
+from host.navigate.arena import R_CIRC, Arena
+from host.navigate.poses import compose, error, wrap
+from host.navigate.primitives import Library, Move, Primitive, Step, describe_cost, margin, sigma
+
+CYCLES = (1, 2, 4, 8, 16, 32, 64)
+DEFAULT_LATTICE = (5.0, 5.0)
+DEFAULT_TOLERANCE = (10.0, 10.0)
+DEFAULT_MAX_NODES = 200_000
+DEFAULT_CLEARANCE = 5.0
+PAD_MM = 400.0
+SAMPLE_MM = 4.0  # a footprint point moves at most this between two checked poses
+
+
+class Unreachable(ManducaError):
+    """The goal cannot be reached; ``reason`` says why. Exit code 1."""
+
+    def __init__(self, reason: str, hint: str | None = None):
+        super().__init__(f"unreachable: {reason}", hint)
+        self.reason = reason
+
+
+@dataclass(frozen=True)
+class Settings:
+    tolerance: tuple[float, float] = DEFAULT_TOLERANCE  # mm, degrees
+    lattice: tuple[float, float] = DEFAULT_LATTICE  # cell mm, heading bin degrees
+    k_sigma: float = 3.0  # the executor replans beyond k sigma; the margin is k sigma too
+    clearance: float = DEFAULT_CLEARANCE  # mm, on top of the uncertainty
+    max_nodes: int = DEFAULT_MAX_NODES
+    cycles: tuple[int, ...] = CYCLES
+
+
+@dataclass
+class Segment:
+    move: Move
+    predicted: np.ndarray  # end pose, composed from the plan's start (world frame)
+    lattice_start: np.ndarray  # the node pose the planner checked the move from
+
+    def to_json(self, states: list[str]) -> dict[str, Any]:
+        m = self.move
+        return {"gait": list(m.primitive.states), "cycles": m.cycles,
+                "switch": None if m.switch is None else [states[m.switch.src],
+                                                         states[m.switch.dst]],
+                "task": m.primitive.task, "cost": m.cost,
+                "predicted": [float(v) for v in self.predicted]}
+
+
+@dataclass
+class Plan:
+    start: np.ndarray
+    start_state: int
+    goal: np.ndarray
+    segments: list[Segment]
+    cost: float
+    unit: str
+    expanded: int
+    states_names: list[str] = field(default_factory=list)
+
+    @property
+    def predicted_final(self) -> np.ndarray:
+        return self.segments[-1].predicted if self.segments else self.start
+
+    def states(self) -> list[str]:
+        """The whole state sequence from the start state, switches included."""
+        seq = [self.start_state]
+        for s in self.segments:
+            seq += s.move.state_sequence()
+        return [self.states_names[i] for i in seq]
+
+    def describe_cost(self) -> str:
+        return describe_cost(self.unit, self.cost)
+
+    def to_json(self) -> dict[str, Any]:
+        return {"start": [float(v) for v in self.start],
+                "start_state": self.states_names[self.start_state],
+                "goal": [float(v) for v in self.goal], "states": self.states(),
+                "segments": [s.to_json(self.states_names) for s in self.segments],
+                "predicted_final": [float(v) for v in self.predicted_final],
+                "cost": self.cost, "cost_unit": self.unit, "expanded": self.expanded}
+
+    def track(self) -> np.ndarray:
+        """The predicted pose after every transition, from the start (continuous)."""
+        out = [np.asarray(self.start, dtype=float)]
+        for s in self.segments:
+            p = out[-1]
+            for st in _move_steps(s.move):
+                p = compose(p, np.asarray(st.d))
+                out.append(p)
+        return np.array(out)
+
+
+# ------------------------------------------------------------------ move families
+@dataclass
+class _Family:
+    """One primitive from one state: its moves for every k of CYCLES at once."""
+
+    state: int
+    prim: Primitive
+    switch: Step | None
+    ends: np.ndarray  # (len(cycles), 3) local end poses
+    costs: np.ndarray  # (len(cycles),)
+    samples: np.ndarray  # (n, 3) local poses along the longest move
+    tags: np.ndarray  # (n,) the cycle each sample lies in (0: the switch)
+    margins: np.ndarray  # (n,)
+
+
+def _move_steps(m: Move) -> list[Step]:
+    return ([m.switch] if m.switch else []) + list(m.primitive.steps) * m.cycles
+
+
+def _family(lib: Library, s: int, prim: Primitive, st: Settings) -> _Family:
+    sw = lib.switch(s, prim.start)
+    cycles = np.asarray(st.cycles)
+    ends = np.array([Move(s, prim, int(k), sw).displacement for k in cycles])
+    costs = np.array([Move(s, prim, int(k), sw).cost for k in cycles])
+    steps = [(0, sw)] if sw else []
+    steps += [(c, x) for c in range(1, int(cycles.max()) + 1) for x in prim.steps]
+    pts, tags = [np.zeros(3)], [0]
+    p = np.zeros(3)
+    for c, x in steps:
+        q = compose(p, np.asarray(x.d))
+        move = math.hypot(q[0] - p[0], q[1] - p[1]) + R_CIRC * math.radians(abs(q[2] - p[2]))
+        n = max(1, math.ceil(move / SAMPLE_MM))
+        t = np.arange(1, n + 1)[:, None] / n
+        pts.extend(p + t * (q - p))
+        tags.extend([c] * n)
+        p = q
+    samples, tag = np.array(pts), np.array(tags)
+    sxy, sth = sigma(sw, prim, tag, np.hypot(samples[:, 0], samples[:, 1]))
+    # the margin of a sample also covers the poses between it and its neighbours
+    m = margin(sxy, sth, st.k_sigma, st.clearance) + SAMPLE_MM / 2
+    return _Family(s, prim, sw, ends, costs, samples, tag, m)
+
+
+# ------------------------------------------------------------------ the search
+GOAL = -1  # the key of the goal, reached by any move that ends within tolerance
+
+
+@dataclass
+class _StateMoves:
+    """Every move from one state, as arrays (one row per family and k)."""
+
+    fams: list[_Family]
+    samples: np.ndarray
+    margins: np.ndarray
+    tags: np.ndarray
+    fam_of_sample: np.ndarray
+    ends: np.ndarray  # (m, 3)
+    costs: np.ndarray  # (m,)
+    ks: np.ndarray  # (m,)
+    fam_of_move: np.ndarray  # (m,)
+    next_state: np.ndarray  # (m,)
+
+
+class Lattice:
+    """The lattice graph of one problem: nodes (integer keys), moves, the goal test and
+    the heuristic. ``expand`` is what A* and the brute-force check in the tests walk."""
+
+    def __init__(self, lib: Library, arena: Arena, goal: np.ndarray, st: Settings,
+                 area: tuple[float, float, float, float]):
+        self.lib, self.arena, self.goal, self.st, self.area = lib, arena, goal, st, area
+        self.cell, bin_deg = st.lattice
+        self.nbins = max(1, round(360.0 / bin_deg))
+        self.bin = 360.0 / self.nbins
+        self.nx = int(math.floor((area[2] - area[0]) / self.cell)) + 1
+        self.ny = int(math.floor((area[3] - area[1]) / self.cell)) + 1
+        self.k = len(lib.states)
+        self._moves: dict[int, _StateMoves] = {}
+        rates = []
+        for s in range(self.k):
+            m = self.moves_of(s)
+            rates.append(np.stack([np.hypot(m.ends[:, 0], m.ends[:, 1]) / m.costs,
+                                   np.abs(wrap(m.ends[:, 2])) / m.costs], axis=1))
+        self.facets = rate_facets(np.concatenate(rates))
+
+    def moves_of(self, s: int) -> _StateMoves:
+        if s not in self._moves:
+            fams = [_family(self.lib, s, p, self.st) for p in self.lib.primitives]
+            nk = len(self.st.cycles)
+            self._moves[s] = _StateMoves(
+                fams, np.concatenate([f.samples for f in fams]),
+                np.concatenate([f.margins for f in fams]),
+                np.concatenate([f.tags for f in fams]),
+                np.concatenate([np.full(len(f.samples), n) for n, f in enumerate(fams)]),
+                np.concatenate([f.ends for f in fams]), np.concatenate([f.costs for f in fams]),
+                np.tile(np.asarray(self.st.cycles), len(fams)),
+                np.repeat(np.arange(len(fams)), nk),
+                np.repeat([f.prim.start for f in fams], nk))
+        return self._moves[s]
+
+    def move(self, s: int, row: int) -> Move:
+        m = self.moves_of(s)
+        f = m.fams[int(m.fam_of_move[row])]
+        return Move(s, f.prim, int(m.ks[row]), f.switch)
+
+    # keys: ((ix * ny + iy) * nbins + ib) * K + s
+    def keys(self, poses: np.ndarray, states: np.ndarray) -> np.ndarray:
+        """Integer keys of the cells nearest ``poses`` (-2 outside the search area)."""
+        ix = np.rint((poses[:, 0] - self.area[0]) / self.cell).astype(np.int64)
+        iy = np.rint((poses[:, 1] - self.area[1]) / self.cell).astype(np.int64)
+        ib = np.rint(wrap(poses[:, 2]) / self.bin).astype(np.int64) % self.nbins
+        key = ((ix * self.ny + iy) * self.nbins + ib) * self.k + states
+        inside = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        return np.where(inside, key, -2)
+
+    def pose(self, key: int) -> tuple[np.ndarray, int]:
+        poses, states = self.poses(np.array([key]))
+        return poses[0], int(states[0])
+
+    def poses(self, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The cell centres and states of integer keys."""
+        rest, s = np.divmod(np.asarray(keys, dtype=np.int64), self.k)
+        rest, ib = np.divmod(rest, self.nbins)
+        ix, iy = np.divmod(rest, self.ny)
+        return np.stack([self.area[0] + ix * self.cell, self.area[1] + iy * self.cell,
+                         wrap(ib * self.bin)], axis=1), s
+
+    def snap_charge(self, exact: np.ndarray, cell: np.ndarray) -> np.ndarray:
+        """What a move pays for being moved to its cell's centre: the snap's distance and
+        turn at the fastest rates (the heuristic's facets), so no path gains by snapping."""
+        d = np.hypot(exact[:, 0] - cell[:, 0], exact[:, 1] - cell[:, 1])
+        a = np.abs(wrap(exact[:, 2] - cell[:, 2]))
+        return (np.stack([d, a], axis=1) @ self.facets.T).max(axis=1)
+
+    def h(self, poses: np.ndarray) -> np.ndarray:
+        """A lower bound on the cost to the goal (consistent: see rate_facets)."""
+        poses = np.atleast_2d(poses)
+        d = np.hypot(poses[:, 0] - self.goal[0], poses[:, 1] - self.goal[1])
+        a = np.abs(wrap(poses[:, 2] - self.goal[2]))
+        tol_mm, tol_deg = self.st.tolerance
+        need = np.stack([np.maximum(0.0, d - tol_mm), np.maximum(0.0, a - tol_deg)], axis=1)
+        return (need @ self.facets.T).max(axis=1)
+
+    def reaches(self, poses: np.ndarray) -> np.ndarray:
+        poses = np.atleast_2d(poses)
+        d = np.hypot(poses[:, 0] - self.goal[0], poses[:, 1] - self.goal[1])
+        a = np.abs(wrap(poses[:, 2] - self.goal[2]))
+        return (d <= self.st.tolerance[0]) & (a <= self.st.tolerance[1])
+
+    def expand(self, pose: np.ndarray, s: int
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(rows, costs, next keys, next poses) of every allowed move from ``pose`` in
+        state ``s``; a move that reaches the goal has key GOAL (and its exact end pose),
+        one that leaves the area is left out. A cost is the move's time plus its snap
+        charge (``snap_charge``)."""
+        m = self.moves_of(s)
+        first_bad = np.full(len(m.fams), 1 << 30)
+        if not self.arena.empty:
+            ok = self.arena.clear(compose(pose, m.samples), m.margins)
+            np.minimum.at(first_bad, m.fam_of_sample[~ok], m.tags[~ok])
+        rows = np.flatnonzero(m.ks < first_bad[m.fam_of_move])
+        ends = compose(pose, m.ends[rows])
+        keys = np.where(self.reaches(ends), GOAL, self.keys(ends, m.next_state[rows]))
+        keep = keys != -2
+        rows, keys, ends = rows[keep], keys[keep], ends[keep]
+        costs = m.costs[rows].copy()
+        nodes = keys != GOAL
+        cells = ends.copy()
+        if nodes.any():
+            cells[nodes] = self.poses(keys[nodes])[0]
+            costs[nodes] += self.snap_charge(ends[nodes], cells[nodes])
+        return rows, costs, keys, cells
+
+
+def rate_facets(rates: np.ndarray) -> np.ndarray:
+    """Dual solutions (α, β) >= 0 of the LP bound on the cost of covering a distance D and
+    a turn A with moves of rates (chord, turn) / cost: every (α, β) with
+    α·chord_m + β·turn_m <= cost_m for all moves m gives cost >= α·D + β·A, since each
+    move reduces D by at most its chord and A by at most its turn. The LP's optimum is at
+    a vertex: a facet of the upper-right hull of the rates, or an axis. h = max over them
+    of α·D + β·A is consistent (a snap to a cell's centre is charged the same way)."""
+    vmax, wmax = float(rates[:, 0].max()), float(rates[:, 1].max())
+    out = [(1.0 / vmax if vmax > 0 else 0.0, 0.0), (0.0, 1.0 / wmax if wmax > 0 else 0.0)]
+    pts = np.unique(np.round(np.vstack([rates, [[0, 0], [vmax, 0], [0, wmax]]]), 12), axis=0)
+    if vmax > 0 and wmax > 0 and len(pts) >= 3:
+        try:
+            eq = ConvexHull(pts).equations  # n·r + c <= 0 inside
+        except QhullError:
+            eq = np.zeros((0, 3))
+        for nx, ny, c in eq:
+            if nx >= -1e-12 and ny >= -1e-12 and -c > 1e-12:
+                out.append((max(nx, 0.0) / -c, max(ny, 0.0) / -c))
+    return np.unique(np.array(out), axis=0)
+
+
+def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
+         st: Settings | None = None) -> Plan:
+    """The cheapest plan of the lattice from ``start`` (in ``start_state``) to ``goal``."""
+    st = st or Settings()
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    _check_poses(arena, start, goal)
+    area = search_area(arena, start, goal)
+    lat = Lattice(lib, arena, goal, st, area)
+    if lat.reaches(start)[0]:
+        return Plan(start, start_state, goal, [], 0.0, lib.unit, 0, list(lib.states))
+    _check_capable(lib, arena, start, goal, st, area)
+    return _astar(lat, start, start_state)
+
+
+def search_area(arena: Arena, start: np.ndarray, goal: np.ndarray
+                ) -> tuple[float, float, float, float]:
+    if arena.bounds is not None:
+        return arena.bounds
+    lo = np.minimum(start[:2], goal[:2]) - PAD_MM
+    hi = np.maximum(start[:2], goal[:2]) + PAD_MM
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
+
+
+def _check_poses(arena: Arena, start: np.ndarray, goal: np.ndarray) -> None:
+    if not arena.clear(start, 0.0)[0]:
+        raise UsageError(f"the start pose {_fmt(start)} is in collision: the robot's "
+                         "135 x 60 mm footprint overlaps an obstacle or leaves the bounds",
+                         "move the robot clear, or correct the arena file")
+    if not arena.clear(goal, 0.0)[0]:
+        raise UsageError(f"the goal {_fmt(goal)} is inside an obstacle or out of bounds (the "
+                         "robot's 135 x 60 mm footprint there is not free)",
+                         "pick a goal where the robot fits")
+
+
+def _check_capable(lib: Library, arena: Arena, start: np.ndarray, goal: np.ndarray,
+                   st: Settings, area: tuple[float, float, float, float]) -> None:
+    d, a = error(start, goal)
+    per = np.array([p.per_cycle for p in lib.primitives])
+    if a > st.tolerance[1] and np.max(np.abs(per[:, 2])) < 1e-9:
+        raise Unreachable("no gait turns this robot, and the goal's heading is "
+                          f"{a:.1f} deg away", "relax --tolerance's degrees, or learn on a "
+                          "surface where a gait turns")
+    if d > st.tolerance[0] and np.max(np.hypot(per[:, 0], per[:, 1])) < 1e-9:
+        raise Unreachable(f"no gait moves this robot, and the goal is {d:.0f} mm away")
+    if (len(arena.circles) or arena.polygons) and not arena.disk_connected(start, goal, area):
+        raise Unreachable("an obstacle closes the way: not even the footprint's inscribed "
+                          f"{2 * 30:.0f} mm disk gets from the start to the goal",
+                          "move the obstacles, or the goal")
+
+
+def _astar(lat: Lattice, start: np.ndarray, start_state: int) -> Plan:
+    size = lat.nx * lat.ny * lat.nbins * lat.k
+    best = _Table(size, math.inf)
+    closed = _Table(size, False)
+    root = size  # the exact start pose, not a cell
+    best[root] = 0.0
+    goal_g = math.inf
+    parent: dict[int, tuple[int, int, int]] = {}  # key -> (parent key, its state, move row)
+    heap: list[tuple[float, float, int]] = [(float(lat.h(start)[0]), 0.0, root)]
+    expanded = 0
+    while heap:
+        _, neg_g, key = heapq.heappop(heap)
+        if key == GOAL:
+            return _build(lat, start, start_state, parent, -neg_g, expanded, root)
+        if closed[key]:
+            continue
+        closed[key] = True
+        expanded += 1
+        if expanded > lat.st.max_nodes:
+            raise Unreachable(f"the search stopped after {lat.st.max_nodes:,} lattice nodes "
+                              "without reaching the goal", "raise --max-nodes, relax "
+                              "--tolerance, or coarsen --lattice")
+        pose, s = (start, start_state) if key == root else lat.pose(key)
+        rows, costs, keys, cells = lat.expand(pose, s)
+        if not len(keys):
+            continue
+        g2 = best[key] + costs
+        is_goal = keys == GOAL
+        node = np.where(is_goal, 0, keys)
+        better = np.where(is_goal, g2 < goal_g, ~closed.get(node) & (g2 < best.get(node)))
+        if not better.any():
+            continue
+        h2 = lat.h(cells[better])
+        h2[is_goal[better]] = 0.0
+        for r, k, gg, hh in zip(rows[better].tolist(), keys[better].tolist(),
+                                g2[better].tolist(), h2.tolist(), strict=True):
+            if k == GOAL:
+                if gg >= goal_g:
+                    continue
+                goal_g = gg
+            elif gg >= best[k]:
+                continue  # two moves of this expansion to one cell
+            else:
+                best[k] = gg
+            parent[k] = (key, s, r)
+            heapq.heappush(heap, (gg + hh, -gg, k))
+    raise Unreachable(f"no sequence of moves ends within {lat.st.tolerance[0]:g} mm and "
+                      f"{lat.st.tolerance[1]:g} deg of the goal inside the search area "
+                      f"{_fmt(np.array(lat.area))} ({expanded:,} lattice nodes searched): "
+                      "obstacles or the area's edge close the way, or the moves are too "
+                      "coarse for the tolerance", "relax --tolerance, move the goal, or give "
+                      "the arena's bounds")
+
+
+class _Table:
+    """Per-node values: a numpy array when the lattice is small enough, else a dict."""
+
+    DENSE_MAX = 30_000_000
+
+    def __init__(self, size: int, default: float | bool):
+        self.default = default
+        self.dense = size + 1 <= self.DENSE_MAX
+        dtype = bool if isinstance(default, bool) else float
+        self.a = np.full(size + 1, default, dtype=dtype) if self.dense else None
+        self.d: dict[int, Any] = {}
+
+    def __getitem__(self, k: int) -> Any:
+        return self.a[k] if self.a is not None else self.d.get(k, self.default)
+
+    def __setitem__(self, k: int, v: Any) -> None:
+        if self.a is not None:
+            self.a[k] = v
+        else:
+            self.d[k] = v
+
+    def get(self, keys: np.ndarray) -> np.ndarray:
+        if self.a is not None:
+            return self.a[keys]
+        return np.array([self.d.get(int(k), self.default) for k in keys])
+
+
+def _build(lat: Lattice, start: np.ndarray, start_state: int, parent: dict, cost: float,
+           expanded: int, root: int) -> Plan:
+    moves: list[tuple[Move, np.ndarray]] = []
+    key = GOAL
+    while key in parent:
+        prev, s, row = parent[key]
+        moves.append((lat.move(s, row), start if prev == root else lat.pose(prev)[0]))
+        key = prev
+    moves.reverse()
+    segs: list[Segment] = []
+    p = start
+    for move, lat_start in _merged(moves):
+        p = compose(p, move.displacement)
+        segs.append(Segment(move, p, lat_start))
+    return Plan(start, start_state, lat.goal, segs, cost, lat.lib.unit, expanded,
+                list(lat.lib.states))
+
+
+def _merged(moves: list[tuple[Move, np.ndarray]]) -> list[tuple[Move, np.ndarray]]:
+    """Consecutive moves of one primitive (no switch between them) as one segment."""
+    out: list[tuple[Move, np.ndarray]] = []
+    for m, p in moves:
+        if out and m.switch is None and out[-1][0].primitive == m.primitive:
+            prev, p0 = out[-1]
+            out[-1] = (Move(prev.state, prev.primitive, prev.cycles + m.cycles, prev.switch), p0)
+        else:
+            out.append((m, p))
+    return out
+
+
+def _fmt(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{x:g}" for x in np.round(np.asarray(v, dtype=float), 1)) + ")"
+
