@@ -6,7 +6,9 @@
 - ``trajectories.png``: each executed gait, x against y, with the heading per cycle;
 - ``desired_residual.png``: desired against residual motion per cycle, measured and
   predicted (the paper's Fig. TranslationPlot / RotationPlot);
-- ``convergence.png``: 95% interval half-width of the estimates against rounds.
+- ``convergence.png``: 95% interval half-width of the estimates against rounds;
+- ``navigate.png`` (a ``manduca navigate`` run, or ``--plot``): the obstacles, the first
+  plan's path, every replan from where it started, the executed track and footprints.
 """
 
 from __future__ import annotations
@@ -218,6 +220,60 @@ def plot_convergence(trials: list[dict[str, Any]], states: list[str],
     ax.legend()
     ax.set_title("learning convergence")
     return _save(fig, path)
+
+
+def plot_navigation(arena: Any, plans: list[dict[str, Any]], poses: list[list[float]],
+                    path: str | Path, goal: Any, tolerance: tuple[float, float]) -> Path:
+    """The arena, the planned path (first plan bold, replans thin, each from its start),
+    the executed track, and the footprint at the start, the goal and the end."""
+    from matplotlib.patches import Circle, Polygon, Rectangle
+
+    fig, ax = plt.subplots(figsize=(7.0, 6.0), constrained_layout=True)
+    for x, y, r in np.asarray(arena.circles, dtype=float).reshape(-1, 3):
+        ax.add_patch(Circle((x, y), r, color="0.55"))
+    for poly in arena.polygons:
+        ax.add_patch(Polygon(np.asarray(poly), color="0.55"))
+    if arena.bounds is not None:
+        x0, y0, x1, y1 = arena.bounds
+        ax.add_patch(Rectangle((x0, y0), x1 - x0, y1 - y0, fill=False, lw=1.5, color="k"))
+    for n, pl in enumerate(plans):
+        pts = np.array([pl["start"]] + [s["predicted"] for s in pl["segments"]])
+        style = dict(color="#1f77b4", lw=2.0, ls="--", label="plan") if n == 0 else \
+            dict(color="#ff7f0e", lw=0.8, ls=":", label="replans" if n == 1 else None)
+        ax.plot(pts[:, 0], pts[:, 1], marker="." if n == 0 else None, **style)
+        if n:
+            ax.plot(pts[0, 0], pts[0, 1], "x", color="#ff7f0e", ms=6)
+    g = np.asarray(goal, dtype=float)
+    ax.add_patch(Circle((g[0], g[1]), tolerance[0], fill=False, color="#2ca02c", lw=1))
+    _footprint(ax, g, "#2ca02c", "goal")
+    if poses:
+        p = np.asarray(poses, dtype=float)
+        ax.plot(p[:, 0], p[:, 1], "-o", ms=2.5, color="#d62728", lw=1.2, label="executed")
+        _footprint(ax, p[-1], "#d62728", "end")
+    start = np.asarray(plans[0]["start"] if plans else (poses[0] if poses else g), dtype=float)
+    _footprint(ax, start, "k", "start")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.autoscale_view()
+    ax.margins(0.08)
+    ax.set_xlabel("x (mm, world)")
+    ax.set_ylabel("y (mm, world)")
+    ax.set_title(f"navigate to ({g[0]:g}, {g[1]:g}, {g[2]:g}°): {len(plans)} plan(s)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return _save(fig, Path(path))
+
+
+def _footprint(ax: Any, pose: np.ndarray, color: str, label: str) -> None:
+    from matplotlib.patches import Polygon
+
+    from host.navigate.arena import HALF
+
+    c, s = math.cos(math.radians(pose[2])), math.sin(math.radians(pose[2]))
+    corners = np.array([[1, 1], [-1, 1], [-1, -1], [1, -1]]) * HALF
+    pts = pose[:2] + corners @ np.array([[c, s], [-s, c]])
+    ax.add_patch(Polygon(pts, fill=False, ec=color, lw=1.2, label=label))
+    ax.plot([pose[0], pose[0] + 0.5 * HALF[0] * 2 * c * 0.5],
+            [pose[1], pose[1] + 0.5 * HALF[0] * 2 * s * 0.5], color=color, lw=1.2)
 
 
 def _cycle(states: list[str]) -> str:

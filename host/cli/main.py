@@ -25,6 +25,7 @@ COMMAND_MODULES = [
     "host.cli.optimize_cmds",  # optimize
     "host.cli.synth_cmds",  # synth
     "host.cli.gait_cmds",  # gait
+    "host.cli.navigate_cmds",  # navigate
     "host.cli.plot_cmds",  # plot
     "host.cli.demo_cmds",  # demo
 ]

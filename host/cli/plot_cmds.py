@@ -116,6 +116,8 @@ def make_plots(run_dir: str | Path, out: str | Path | None = None) -> list[Path]
     from host import plots
     from host.rewards import load
 
+    if (Path(run_dir) / NAVIGATE_LOG).is_file() and not (Path(run_dir) / META).is_file():
+        return [navigate_plot(Path(run_dir), out)]
     run = RunDir.open(run_dir)
     outdir = Path(out) if out else run.path / "plots"
     _check_out(outdir, f"--out {out}" if out else str(outdir))
@@ -136,6 +138,48 @@ def make_plots(run_dir: str | Path, out: str | Path | None = None) -> list[Path]
     paths.append(plots.plot_convergence(trials, rewards.states, weights,
                                         outdir / "convergence.png"))
     return paths
+
+
+NAVIGATE_LOG = "navigate.jsonl"
+
+
+def navigate_plot(run_dir: Path, out: str | Path | None) -> Path:
+    """navigate.png of a ``manduca navigate`` run folder."""
+    import json
+
+    from host import plots
+    from host.navigate.arena import arena_from_dict
+
+    outdir = Path(out) if out else run_dir / "plots"
+    _check_out(outdir, f"--out {out}" if out else str(outdir))
+    f = run_dir / NAVIGATE_LOG
+    hint = f"{f} is damaged; navigate again"
+    recs = []
+    for n, line in enumerate(f.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+        try:
+            r = json.loads(line)
+        except ValueError:
+            if n == len(f.read_text(errors="replace").splitlines()):
+                break  # a torn last line (the run was killed while writing it)
+            raise UsageError(f"{f}: line {n} is not JSON", hint) from None
+        if not isinstance(r, dict) or not isinstance(r.get("kind"), str):
+            raise UsageError(f"{f}: line {n} is not a record with a kind", hint)
+        recs.append(r)
+    start = next((r for r in recs if r["kind"] == "start"), None)
+    try:
+        if start is None:
+            raise KeyError("start")
+        arena = arena_from_dict(start.get("arena") or {}, str(f))
+        plans = [r["plan"] for r in recs if r["kind"] == "plan"]
+        for p in plans:
+            _ = [list(map(float, p["start"]))] + [list(map(float, s["predicted"]))
+                                                 for s in p["segments"]]
+        poses = [list(map(float, r["pose"]))[:3] for r in recs if r["kind"] == "pose"]
+        goal = [float(v) for v in start["goal"]][:3]
+        tol = tuple(float(v) for v in start["tolerance"])[:2]
+    except (KeyError, TypeError, ValueError, IndexError) as e:
+        raise UsageError(f"{f}: a record lacks or garbles {e}", hint) from None
+    return plots.plot_navigation(arena, plans, poses, outdir / "navigate.png", goal, tol)
 
 
 def run_plot(args: argparse.Namespace) -> int:

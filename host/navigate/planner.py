@@ -40,12 +40,13 @@ from host.navigate.arena import R_CIRC, Arena
 from host.navigate.poses import compose, error, wrap
 from host.navigate.primitives import Library, Move, Primitive, Step, describe_cost, margin, sigma
 
-CYCLES = (1, 2, 4, 8, 16, 32, 64)
+CYCLES = (*range(1, 13), 14, 16, 20, 24, 28, 32, 40, 48, 64)
 DEFAULT_LATTICE = (5.0, 5.0)
 DEFAULT_TOLERANCE = (10.0, 10.0)
 DEFAULT_MAX_NODES = 200_000
 DEFAULT_CLEARANCE = 5.0
 PAD_MM = 400.0
+SNAP_CHARGE = 3.0  # a snap costs this many times what moving as far would at the top rate
 SAMPLE_MM = 4.0  # a footprint point moves at most this between two checked poses
 
 
@@ -202,13 +203,18 @@ class Lattice:
         self.nx = int(math.floor((area[2] - area[0]) / self.cell)) + 1
         self.ny = int(math.floor((area[3] - area[1]) / self.cell)) + 1
         self.k = len(lib.states)
-        self._moves: dict[int, _StateMoves] = {}
-        rates = []
-        for s in range(self.k):
-            m = self.moves_of(s)
-            rates.append(np.stack([np.hypot(m.ends[:, 0], m.ends[:, 1]) / m.costs,
-                                   np.abs(wrap(m.ends[:, 2])) / m.costs], axis=1))
-        self.facets = rate_facets(np.concatenate(rates))
+        # the moves depend on the library and the settings only: kept for the replans
+        self._moves: dict[int, _StateMoves] = lib.cache.setdefault(
+            ("moves", st.cycles, st.k_sigma, st.clearance), {})
+        key = ("facets", st.cycles, st.k_sigma, st.clearance)
+        if key not in lib.cache:
+            rates = []
+            for s in range(self.k):
+                m = self.moves_of(s)
+                rates.append(np.stack([np.hypot(m.ends[:, 0], m.ends[:, 1]) / m.costs,
+                                       np.abs(wrap(m.ends[:, 2])) / m.costs], axis=1))
+            lib.cache[key] = rate_facets(np.concatenate(rates))
+        self.facets = lib.cache[key]
 
     def moves_of(self, s: int) -> _StateMoves:
         if s not in self._moves:
@@ -257,7 +263,7 @@ class Lattice:
         turn at the fastest rates (the heuristic's facets), so no path gains by snapping."""
         d = np.hypot(exact[:, 0] - cell[:, 0], exact[:, 1] - cell[:, 1])
         a = np.abs(wrap(exact[:, 2] - cell[:, 2]))
-        return (np.stack([d, a], axis=1) @ self.facets.T).max(axis=1)
+        return SNAP_CHARGE * (np.stack([d, a], axis=1) @ self.facets.T).max(axis=1)
 
     def h(self, poses: np.ndarray) -> np.ndarray:
         """A lower bound on the cost to the goal (consistent: see rate_facets)."""

@@ -20,7 +20,7 @@ agree.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -87,6 +87,7 @@ class Library:
     primitives: list[Primitive]
     steps: dict[tuple[int, int], Step]
     unit: str  # "s" (learned durations) or "transitions"
+    cache: dict = field(default_factory=dict)  # the planner's moves, per settings
 
     def switch(self, src: int, dst: int) -> Step | None:
         return None if src == dst else self.steps[(src, dst)]

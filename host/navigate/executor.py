@@ -1,0 +1,202 @@
+"""Closed-loop execution of navigation plans on the device.
+
+Each round plans from the measured pose and state (``host.navigate.planner.plan``) and
+runs the plan's first segment: the switch transition (SET_STATE) when the robot is not in
+the gait's first state, then RUN_GAIT for the segment's cycles. The pose source is read
+after every cycle; when the measured pose leaves ``k_sigma`` sigmas of the predicted one
+(the primitives' uncertainty, ``host.navigate.primitives.sigma``) the gait is stopped and
+the next round replans at once, else it replans when the segment ends. It stops when the
+measured pose is within tolerance of the goal, or after ``max_segments`` rounds.
+
+Every plan, pose and segment goes to ``navigate.jsonl`` through ``log`` (one JSON object
+per line; ``manduca plot`` draws them). Leaving early (Ctrl-C, a fault) stops the robot:
+the gait iterator sends STOP when it is closed, and ``navigate`` sends one more.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import os
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from host.errors import DeviceError, ManducaError
+from host.navigate.arena import Arena
+from host.navigate.planner import Plan, Segment, Settings, plan
+from host.navigate.poses import compose, error, power, relative
+from host.navigate.primitives import Library, sigma
+
+DEFAULT_MAX_SEGMENTS = 40
+LOG_NAME = "navigate.jsonl"
+
+
+class RunLog:
+    """Append-only JSON lines, each flushed before the robot moves again."""
+
+    def __init__(self, path: str | os.PathLike[str] | None):
+        self.path = Path(path) if path is not None else None
+        self._f = open(self.path, "a", encoding="utf-8") if self.path else None  # noqa: SIM115
+        self.records: list[dict[str, Any]] = []
+
+    def __call__(self, kind: str, **fields: Any) -> None:
+        rec = {"kind": kind, **fields}
+        self.records.append(rec)
+        if self._f is not None:
+            self._f.write(json.dumps(_plain(rec)) + "\n")
+            self._f.flush()
+            os.fsync(self._f.fileno())
+
+    def close(self) -> None:
+        if self._f is not None:
+            self._f.close()
+            self._f = None
+
+
+def _plain(v: Any) -> Any:
+    if isinstance(v, np.ndarray):
+        return [float(x) for x in v.ravel()]
+    if isinstance(v, dict):
+        return {k: _plain(x) for k, x in v.items()}
+    if isinstance(v, list | tuple):
+        return [_plain(x) for x in v]
+    if isinstance(v, np.floating | np.integer):
+        return v.item()
+    return v
+
+
+@dataclass
+class Outcome:
+    arrived: bool
+    final: np.ndarray
+    error: tuple[float, float]
+    plans: list[Plan] = field(default_factory=list)
+    segments: int = 0
+    replans_on_deviation: int = 0
+    device_s: float = 0.0
+
+
+def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarray,
+             st: Settings, log: Callable[..., None], max_segments: int = DEFAULT_MAX_SEGMENTS,
+             settle_s: float = 0.3) -> Outcome:
+    """Drive the robot to ``goal``; raises Unreachable when a replan finds no way."""
+    from host.learning.runner import clear_benign_faults
+
+    d0 = dev.device_time()
+    stat = clear_benign_faults(dev)
+    if stat.faults:
+        raise DeviceError(f"a fault is active on the device ({', '.join(sorted(stat.faults))})"
+                          "; motion is refused", "fix the cause, then `manduca clear`")
+    states = lib.states
+    state = states.index(stat.state) if stat.state in states else None
+    if state is None:
+        dev.set_state(states[0])
+        state = 0
+    out = Outcome(False, _measure(pose_src), (0.0, 0.0))
+    reason = "start"
+    try:
+        for n in range(max_segments + 1):
+            p = out.final
+            out.error = error(p, goal)
+            log("pose", pose=p, t=dev.device_time(), segment=n, cycle=None)
+            if out.error[0] <= st.tolerance[0] and out.error[1] <= st.tolerance[1]:
+                out.arrived = True
+                break
+            if n == max_segments:
+                break
+            pl = plan(lib, arena, p, state, goal, st)
+            out.plans.append(pl)
+            log("plan", n=n, reason=reason, plan=pl.to_json())
+            seg = pl.segments[0]
+            p_end, state, deviated = _run_segment(dev, pose_src, lib, seg, p, st, log, n,
+                                                  settle_s)
+            out.segments += 1
+            out.final = p_end
+            reason = "deviation" if deviated else "segment end"
+            out.replans_on_deviation += int(deviated)
+    except BaseException:
+        with contextlib.suppress(Exception):
+            dev.stop()
+        raise
+    out.device_s = dev.device_time() - d0
+    log("end", arrived=out.arrived, final=out.final, error=list(out.error),
+        segments=out.segments, replans_on_deviation=out.replans_on_deviation,
+        device_s=out.device_s)
+    return out
+
+
+def _measure(pose_src: Any) -> np.ndarray:
+    q = pose_src.pose()
+    return np.array([q.x_mm, q.y_mm, q.theta_deg], dtype=float)
+
+
+def _run_segment(dev: Any, pose_src: Any, lib: Library, seg: Segment, p0: np.ndarray,
+                 st: Settings, log: Callable[..., None], n: int, settle_s: float
+                 ) -> tuple[np.ndarray, int, bool]:
+    """Run one segment; (measured end pose, state, stopped on a deviation)."""
+    m, states = seg.move, lib.states
+    prim = m.primitive
+    base = p0
+    if m.switch is not None:
+        tr = dev.set_state(states[m.switch.dst])
+        if not tr.ok:
+            raise DeviceError(f"the switch to {states[m.switch.dst]} ended with {tr.result}",
+                              "check `manduca status`; clear a fault with `manduca clear`")
+        dev.wait_device(settle_s)
+        base = _measure(pose_src)
+        log("pose", pose=base, t=dev.device_time(), segment=n, cycle=0,
+            predicted=compose(p0, np.asarray(m.switch.d)))
+    cycles, deviated, result = 0, False, "ok"
+    track = [base]
+    with contextlib.closing(dev.run_gait(list(prim.states), m.cycles, 0.0)) as events:
+        for ev in events:
+            if not hasattr(ev, "to_state"):
+                result = ev.result
+                continue
+            if ev.from_state == ev.to_state or not (ev.ok and ev.to_state == prim.states[0]):
+                if not ev.ok:
+                    result = ev.result
+                continue
+            cycles += 1
+            now = _measure(pose_src)
+            track.append(now)
+            pred = compose(base, power(prim.per_cycle, cycles))
+            log("pose", pose=now, t=dev.device_time(), segment=n, cycle=cycles, predicted=pred)
+            if cycles < m.cycles and _deviates(now, pred, base, prim, cycles, st):
+                deviated = True
+                break  # closing the iterator sends STOP
+    if result not in ("ok", "stopped"):
+        raise DeviceError(f"segment {n + 1} ({prim.name} x {m.cycles}) ended with {result} "
+                          f"after {cycles} cycles", "check `manduca status`; clear a fault "
+                          "with `manduca clear`")
+    dev.wait_device(settle_s)
+    end = _measure(pose_src)
+    st_now = dev.status().state
+    state = states.index(st_now) if st_now in states else prim.start
+    log("segment", n=n, gait=list(prim.states), switch=None if m.switch is None else
+        [states[m.switch.src], states[m.switch.dst]], cycles_asked=m.cycles,
+        cycles_done=cycles, start=p0, end=end, predicted_end=compose(
+            base, power(prim.per_cycle, cycles)), deviated=deviated, result=result,
+        time=time.time())
+    return end, state, deviated
+
+
+def _deviates(now: np.ndarray, pred: np.ndarray, base: np.ndarray, prim: Any, cycles: int,
+              st: Settings) -> bool:
+    """The measured pose is beyond k sigma of the prediction (position or heading)."""
+    chord = float(np.hypot(*relative(base, pred)[:2]))
+    sxy, sth = sigma(None, prim, cycles, chord)
+    d, a = error(now, pred)
+    return bool(d > st.k_sigma * float(sxy) or a > st.k_sigma * float(sth))
+
+
+def check_reached(out: Outcome) -> None:
+    if not out.arrived:
+        raise ManducaError(f"did not arrive: {out.segments} segments ended "
+                           f"{out.error[0]:.1f} mm and {out.error[1]:.1f} deg from the goal",
+                           "raise --max-segments, or relax --tolerance")
