@@ -122,7 +122,8 @@ class Arena:
         return d
 
     def clear(self, poses: np.ndarray, margin: np.ndarray | float) -> np.ndarray:
-        """Per pose: the footprint keeps ``margin`` mm from every obstacle and wall."""
+        """Per pose: the footprint keeps more than ``margin`` mm from every obstacle and
+        wall (with margin 0: it does not touch one)."""
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         margin = np.broadcast_to(np.asarray(margin, dtype=float), (len(poses),))
         ok = np.ones(len(poses), dtype=bool)
@@ -131,7 +132,7 @@ class Arena:
         dc = self.centre_distance(poses[:, :2])
         near = dc < R_CIRC + margin
         if near.any():
-            ok[near] = self.footprint_distance(poses[near]) >= margin[near]
+            ok[near] = self.footprint_distance(poses[near]) > margin[near]
         return ok
 
     def disk_connected(self, a: np.ndarray, b: np.ndarray, area: tuple[float, ...],

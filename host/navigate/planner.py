@@ -89,10 +89,15 @@ class Plan:
     start_state: int
     goal: np.ndarray
     segments: list[Segment]
-    cost: float
+    lattice_cost: float  # what A* minimised: the moves' time plus their snap charges
     unit: str
     expanded: int
     states_names: list[str] = field(default_factory=list)
+
+    @property
+    def cost(self) -> float:
+        """The plan's predicted time (s) or transitions."""
+        return float(sum(s.move.cost for s in self.segments))
 
     @property
     def predicted_final(self) -> np.ndarray:
@@ -114,7 +119,8 @@ class Plan:
                 "goal": [float(v) for v in self.goal], "states": self.states(),
                 "segments": [s.to_json(self.states_names) for s in self.segments],
                 "predicted_final": [float(v) for v in self.predicted_final],
-                "cost": self.cost, "cost_unit": self.unit, "expanded": self.expanded}
+                "cost": self.cost, "cost_unit": self.unit, "lattice_cost": self.lattice_cost,
+                "expanded": self.expanded}
 
     def track(self) -> np.ndarray:
         """The predicted pose after every transition, from the start (continuous)."""

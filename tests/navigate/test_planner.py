@@ -1,0 +1,171 @@
+"""The planner without a device: optimal on its lattice (against an exhaustive search of the
+same lattice), never through an obstacle, unreachable goals reported with their reason."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from host.errors import UsageError
+from host.navigate import Arena, Settings, Unreachable, build_library, plan
+from host.navigate.arena import arena_from_dict
+from host.navigate.planner import GOAL, Lattice, search_area
+from host.navigate.poses import compose
+from host.synthetic import paper_rewards, random_rewards
+
+SMALL = Settings(tolerance=(25.0, 30.0), lattice=(40.0, 45.0), cycles=(1, 2, 3),
+                 max_nodes=1_000_000, clearance=2.0)
+BOUNDS = (-120.0, -120.0, 200.0, 200.0)
+
+
+def brute_force(lat: Lattice, start: np.ndarray, s0: int) -> float:
+    """The cheapest cost to the goal by relaxing every move of every reachable node until
+    nothing changes (no heuristic, no ordering: Bellman-Ford over the whole lattice)."""
+    if lat.reaches(start)[0]:
+        return 0.0
+    best = {None: 0.0}
+    todo = [None]
+    goal = math.inf
+    while todo:
+        nxt = []
+        for key in todo:
+            pose, s = (start, s0) if key is None else lat.pose(key)
+            _, costs, keys, _ = lat.expand(pose, s)
+            for c, k in zip((best[key] + costs).tolist(), keys.tolist(), strict=True):
+                if k == GOAL:
+                    goal = min(goal, c)
+                elif c < best.get(k, math.inf) - 1e-12:
+                    best[k] = c
+                    nxt.append(k)
+        todo = list(dict.fromkeys(nxt))
+    return goal
+
+
+def _lattice(lib, arena, start, goal, s: Settings) -> Lattice:
+    return Lattice(lib, arena, np.asarray(goal, float), s,
+                   search_area(arena, np.asarray(start, float), np.asarray(goal, float)))
+
+
+def _circles(draw_circles: list[tuple[float, float, float]]) -> Arena:
+    return arena_from_dict({"obstacles": [{"circle": {"x": x, "y": y, "r": r}}
+                                          for x, y, r in draw_circles],
+                            "bounds": list(BOUNDS)})
+
+
+circles = st.lists(st.tuples(st.floats(-80, 160), st.floats(-80, 160), st.floats(5, 30)),
+                   max_size=3)
+goals = st.tuples(st.floats(-80, 160), st.floats(-80, 160), st.floats(-180, 180))
+
+
+@settings(max_examples=25, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), obstacles=circles, goal=goals)
+def test_cost_equals_an_exhaustive_search_of_the_lattice(seed, obstacles, goal):
+    lib = build_library(random_rewards(seed=seed, with_durations=seed % 2 == 0), top=1)
+    arena = _circles(obstacles)
+    start = np.zeros(3)
+    if not arena.clear(start, 0.0)[0] or not arena.clear(np.asarray(goal), 0.0)[0]:
+        with pytest.raises(UsageError):
+            plan(lib, arena, start, 0, goal, SMALL)
+        return
+    exhaustive = brute_force(_lattice(lib, arena, start, goal, SMALL), start, 0)
+    try:
+        p = plan(lib, arena, start, 0, goal, SMALL)
+    except Unreachable as e:
+        assert exhaustive == math.inf, f"A* said {e.reason}, the lattice has {exhaustive}"
+        return
+    assert p.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
+
+
+@settings(max_examples=15, suppress_health_check=[HealthCheck.too_slow])
+@given(obstacles=circles, goal=goals)
+def test_the_plan_never_touches_an_obstacle(obstacles, goal):
+    lib = build_library(paper_rewards("i-shape"), top=2)
+    arena = _circles(obstacles)
+    start = np.zeros(3)
+    s = Settings(tolerance=(20.0, 20.0), lattice=(20.0, 30.0), cycles=(1, 2, 4, 8),
+                 max_nodes=20_000)
+    if not arena.clear(start, 0.0)[0] or not arena.clear(np.asarray(goal), 0.0)[0]:
+        return
+    try:
+        p = plan(lib, arena, start, 0, goal, s)
+    except Unreachable:
+        return
+    for n, seg in enumerate(p.segments):
+        # the lattice path the planner checked, and the first segment exactly as it runs
+        froms = [seg.lattice_start] + ([p.start] if n == 0 else [])
+        for pose in froms:
+            assert min_clearance(arena, pose, seg.move) > 0.0
+
+
+def min_clearance(arena: Arena, pose: np.ndarray, move) -> float:
+    """The footprint's least distance to obstacles and walls along the move, every
+    transition interpolated in 20 steps."""
+    steps = ([move.switch] if move.switch else []) + list(move.primitive.steps) * move.cycles
+    p, worst = np.asarray(pose, float), math.inf
+    for s in steps:
+        q = compose(p, np.asarray(s.d))
+        t = np.linspace(0.0, 1.0, 21)[:, None]
+        worst = min(worst, float(arena.footprint_distance(p + t * (q - p)).min()))
+        p = q
+    return worst
+
+
+def test_a_goal_ringed_by_obstacles_is_unreachable_at_once():
+    ring = [{"circle": {"x": 400 + 130 * math.cos(a), "y": 130 * math.sin(a), "r": 45}}
+            for a in np.linspace(0, 2 * math.pi, 12, endpoint=False)]
+    arena = arena_from_dict({"obstacles": ring})
+    lib = build_library(paper_rewards("i-shape"))
+    with pytest.raises(Unreachable, match="an obstacle closes the way") as e:
+        plan(lib, arena, np.zeros(3), 0, (400, 0, 0), Settings())
+    assert "disk" in e.value.reason
+
+
+def test_a_robot_that_cannot_turn_is_told_so():
+    r = paper_rewards("i-shape")
+    r.T["Ttheta"][:] = 0.0
+    lib = build_library(r)
+    with pytest.raises(Unreachable, match="no gait turns this robot"):
+        plan(lib, Arena(), np.zeros(3), 0, (100, 0, 90), Settings())
+
+
+def test_the_search_is_bounded():
+    lib = build_library(paper_rewards("i-shape"))
+    with pytest.raises(Unreachable, match="stopped after 5 lattice nodes"):
+        plan(lib, Arena(), np.zeros(3), 0, (300, 150, 90), Settings(max_nodes=5))
+
+
+def test_a_walled_in_goal_is_searched_to_the_end_and_reported():
+    wall = {"polygon": [[150, -400], [170, -400], [170, 400], [150, 400]]}
+    arena = arena_from_dict({"obstacles": [wall], "bounds": [-150, -200, 400, 200]})
+    lib = build_library(paper_rewards("i-shape"))
+    with pytest.raises(Unreachable, match="obstacle closes the way"):
+        plan(lib, arena, np.zeros(3), 0, (300, 0, 0), Settings())
+
+
+def test_bad_poses_and_files_are_usage_errors():
+    lib = build_library(paper_rewards("i-shape"))
+    arena = arena_from_dict({"obstacles": [{"circle": {"x": 200, "y": 0, "r": 30}}]})
+    with pytest.raises(UsageError, match="goal .* inside an obstacle"):
+        plan(lib, arena, np.zeros(3), 0, (200, 0, 0), Settings())
+    with pytest.raises(UsageError, match="start pose .* in collision"):
+        plan(lib, arena, np.array([150.0, 0, 0]), 0, (400, 0, 0), Settings())
+    dead = paper_rewards("i-shape")
+    for a in dead.T:
+        dead.T[a][:] = 0.0
+    with pytest.raises(UsageError, match="no productive gait"):
+        build_library(dead)
+
+
+def test_the_straight_translation_is_one_segment_of_the_translation_gait():
+    lib = build_library(paper_rewards("i-shape"))
+    p = plan(lib, Arena(), np.zeros(3), 2, (170, -20, 0), Settings())  # start in 10
+    # Table I: 10 -> 11 moves +8 mm, the cycle 11,01,10 +17 mm and -2 mm: the switch and 9
+    # cycles (28 transitions) end 9 mm short, within 10; 10 cycles from 10 would take 30
+    assert [s.move.primitive.task for s in p.segments] == ["translate+x"]
+    assert p.states()[:2] == ["10", "11"] and p.segments[0].move.cycles == 9
+    assert p.cost == 28 and p.unit == "transitions"
+    assert p.predicted_final == pytest.approx([161, -19, 0], abs=1e-9)
