@@ -245,12 +245,13 @@ def _report(args: argparse.Namespace, out: Any, folder: Path, arena: Any, goal: 
         print_plan(out.plans[0])
     print(f"final: {', '.join(f'{v:.1f}' for v in out.final)}; error {out.error[0]:.1f} mm, "
           f"{out.error[1]:.1f} deg; {out.segments} segments "
-          f"({out.replans_on_deviation} stopped on a deviation), {out.device_s:.1f} s device; "
+          f"({out.replans_on_deviation} stopped on a deviation), {out.moving_s:.1f} s of "
+          f"motion (planned: {out.plans[0].cost if out.plans else 0:.1f}); "
           f"run: {folder}")
     if args.json:
         d = out.plans[0].to_json() if out.plans else {"segments": [], "states": []}
         d.update({"final": out.final, "error": list(out.error), "arrived": out.arrived,
-                  "executed_segments": out.segments})
+                  "executed_segments": out.segments, "moving_s": out.moving_s})
         _write_json(args.json, d)
     if args.plot:
         from host import plots

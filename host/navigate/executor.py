@@ -18,7 +18,6 @@ from __future__ import annotations
 import contextlib
 import json
 import os
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -78,7 +77,8 @@ class Outcome:
     plans: list[Plan] = field(default_factory=list)
     segments: int = 0
     replans_on_deviation: int = 0
-    device_s: float = 0.0
+    device_s: float = 0.0  # device time from the first pose to the last (planning included)
+    moving_s: float = 0.0  # the transitions' own durations, as the device reported them
 
 
 def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarray,
@@ -87,7 +87,6 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
     """Drive the robot to ``goal``; raises Unreachable when a replan finds no way."""
     from host.learning.runner import clear_benign_faults
 
-    d0 = dev.device_time()
     stat = clear_benign_faults(dev)
     if stat.faults:
         raise DeviceError(f"a fault is active on the device ({', '.join(sorted(stat.faults))})"
@@ -97,13 +96,15 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
     if state is None:
         dev.set_state(states[0])
         state = 0
-    out = Outcome(False, _measure(pose_src), (0.0, 0.0))
+    first = _measure(pose_src)
+    out = Outcome(False, first[:3], (0.0, 0.0))
+    last_t = first[3]
     reason = "start"
     try:
         for n in range(max_segments + 1):
             p = out.final
             out.error = error(p, goal)
-            log("pose", pose=p, t=dev.device_time(), segment=n, cycle=None)
+            log("pose", pose=p, t=last_t, segment=n, cycle=None)
             if out.error[0] <= st.tolerance[0] and out.error[1] <= st.tolerance[1]:
                 out.arrived = True
                 break
@@ -114,30 +115,31 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
             log("plan", n=n, reason=reason, plan=pl.to_json())
             seg = pl.segments[0]
             p_end, state, deviated = _run_segment(dev, pose_src, lib, seg, p, st, log, n,
-                                                  settle_s)
+                                                  settle_s, out)
             out.segments += 1
-            out.final = p_end
+            out.final, last_t = p_end[:3], p_end[3]
             reason = "deviation" if deviated else "segment end"
             out.replans_on_deviation += int(deviated)
     except BaseException:
         with contextlib.suppress(Exception):
             dev.stop()
         raise
-    out.device_s = dev.device_time() - d0
+    out.device_s = float(last_t - first[3])  # the pose source's device clock
     log("end", arrived=out.arrived, final=out.final, error=list(out.error),
         segments=out.segments, replans_on_deviation=out.replans_on_deviation,
-        device_s=out.device_s)
+        device_s=out.device_s, moving_s=out.moving_s)
     return out
 
 
 def _measure(pose_src: Any) -> np.ndarray:
+    """(x, y, θ, device time) from the pose source; poses use the first three."""
     q = pose_src.pose()
-    return np.array([q.x_mm, q.y_mm, q.theta_deg], dtype=float)
+    return np.array([q.x_mm, q.y_mm, q.theta_deg, q.device_t], dtype=float)
 
 
 def _run_segment(dev: Any, pose_src: Any, lib: Library, seg: Segment, p0: np.ndarray,
-                 st: Settings, log: Callable[..., None], n: int, settle_s: float
-                 ) -> tuple[np.ndarray, int, bool]:
+                 st: Settings, log: Callable[..., None], n: int, settle_s: float,
+                 out: Outcome) -> tuple[np.ndarray, int, bool]:
     """Run one segment; (measured end pose, state, stopped on a deviation)."""
     m, states = seg.move, lib.states
     prim = m.primitive
@@ -147,26 +149,28 @@ def _run_segment(dev: Any, pose_src: Any, lib: Library, seg: Segment, p0: np.nda
         if not tr.ok:
             raise DeviceError(f"the switch to {states[m.switch.dst]} ended with {tr.result}",
                               "check `manduca status`; clear a fault with `manduca clear`")
+        out.moving_s += tr.duration_s or 0.0
         dev.wait_device(settle_s)
-        base = _measure(pose_src)
-        log("pose", pose=base, t=dev.device_time(), segment=n, cycle=0,
+        q = _measure(pose_src)
+        base = q[:3]
+        log("pose", pose=base, t=q[3], segment=n, cycle=0,
             predicted=compose(p0, np.asarray(m.switch.d)))
     cycles, deviated, result = 0, False, "ok"
-    track = [base]
     with contextlib.closing(dev.run_gait(list(prim.states), m.cycles, 0.0)) as events:
         for ev in events:
             if not hasattr(ev, "to_state"):
                 result = ev.result
                 continue
+            out.moving_s += ev.duration_s or 0.0
             if ev.from_state == ev.to_state or not (ev.ok and ev.to_state == prim.states[0]):
                 if not ev.ok:
                     result = ev.result
                 continue
             cycles += 1
-            now = _measure(pose_src)
-            track.append(now)
+            q = _measure(pose_src)
+            now = q[:3]
             pred = compose(base, power(prim.per_cycle, cycles))
-            log("pose", pose=now, t=dev.device_time(), segment=n, cycle=cycles, predicted=pred)
+            log("pose", pose=now, t=q[3], segment=n, cycle=cycles, predicted=pred)
             if cycles < m.cycles and _deviates(now, pred, base, prim, cycles, st):
                 deviated = True
                 break  # closing the iterator sends STOP
@@ -180,9 +184,8 @@ def _run_segment(dev: Any, pose_src: Any, lib: Library, seg: Segment, p0: np.nda
     state = states.index(st_now) if st_now in states else prim.start
     log("segment", n=n, gait=list(prim.states), switch=None if m.switch is None else
         [states[m.switch.src], states[m.switch.dst]], cycles_asked=m.cycles,
-        cycles_done=cycles, start=p0, end=end, predicted_end=compose(
-            base, power(prim.per_cycle, cycles)), deviated=deviated, result=result,
-        time=time.time())
+        cycles_done=cycles, start=p0, end=end[:3], t=end[3], predicted_end=compose(
+            base, power(prim.per_cycle, cycles)), deviated=deviated, result=result)
     return end, state, deviated
 
 
