@@ -1,0 +1,100 @@
+"""``manduca navigate`` without a device: --plan-only output, --json's shape, the plot, and
+every bad input as one error line and a hint, exit 2."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from host.rewards import save
+from host.synthetic import paper_rewards
+from tests.clihelp import assert_one_error, run
+
+
+@pytest.fixture
+def rewards(tmp_path):
+    path = tmp_path / "rewards.json"
+    save(paper_rewards("i-shape"), path)
+    return str(path)
+
+
+def test_plan_only_prints_writes_and_plots(capsys, rewards, tmp_path):
+    arena = tmp_path / "arena.json"
+    arena.write_text(json.dumps({"obstacles": [{"circle": {"x": 150, "y": 75, "r": 40}}]}))
+    code, out, err = run(capsys, "navigate", "--rewards", rewards, "--goal", "300,150,90",
+                         "--plan-only", "--obstacles", str(arena), "--json",
+                         str(tmp_path / "plan.json"), "--plot", str(tmp_path / "plan.png"),
+                         "--lattice", "10,15", "--tolerance", "15,15")
+    assert code == 0, err
+    assert "plan:" in out and "predicted final" in out
+    d = json.loads((tmp_path / "plan.json").read_text())
+    assert d["states"][0] == "00" and d["start"] == [0.0, 0.0, 0.0]
+    assert {"gait", "cycles", "predicted"} <= set(d["segments"][0])
+    assert d["predicted_final"] == d["segments"][-1]["predicted"]
+    # the states compose, with the file's T, into the predicted final pose
+    from host.navigate.poses import compose
+
+    r = paper_rewards("i-shape")
+    p = [0.0, 0.0, 0.0]
+    idx = [r.states.index(s) for s in d["states"]]
+    for i, j in zip(idx, idx[1:], strict=False):
+        p = compose(p, [r.T[a][i, j] for a in ("Tx", "Ty", "Ttheta")]).tolist()
+    assert p == pytest.approx(d["predicted_final"], abs=1e-6)
+    assert (tmp_path / "plan.png").stat().st_size > 1000
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--tolerance", "0,10"], ["--tolerance", "> 0"]),
+    (["--tolerance", "10"], ["--tolerance", "2 numbers"]),
+    (["--goal", "1,2"], ["--goal", "3 numbers"]),
+    (["--goal", "1,nan,3"], ["--goal"]),
+    (["--lattice", "0,5"], ["--lattice"]),
+    (["--replan-sigma", "0"], ["--replan-sigma"]),
+    (["--top", "0"], ["--top"]),
+    (["--max-nodes", "0"], ["--max-nodes"]),
+    (["--start-state", "21"], ["21"]),
+    (["--obstacles", "/nonexistent/arena.json"], ["no such file"]),
+    (["--goal", "150,75,0", "--obstacles", "ARENA"], ["inside an obstacle"]),
+    (["--json", "/nonexistent/dir/plan.json"], ["--json", "does not exist"]),
+])
+def test_bad_input_is_one_line(capsys, rewards, tmp_path, extra, words):
+    arena = tmp_path / "arena.json"
+    arena.write_text(json.dumps({"obstacles": [{"circle": {"x": 150, "y": 75, "r": 40}}]}))
+    extra = [str(arena) if x == "ARENA" else x for x in extra]
+    args = ["navigate", "--rewards", rewards, "--goal", "300,150,90", "--plan-only", *extra]
+    if extra[0] == "--goal":
+        args = ["navigate", "--rewards", rewards, "--plan-only", *extra]
+    code, _, err = run(capsys, *args)
+    assert code == 2
+    assert_one_error(err, *words)
+
+
+@pytest.mark.parametrize("text", ["[1, 2]", "{\"obstacles\": [{\"circle\": {\"x\": 1}}]}",
+                                  "{\"obstacles\": [{\"polygon\": [[0, 0], [1, 1]]}]}",
+                                  "{\"bounds\": [5, 0, 1, 1]}", "not json", "{\"walls\": []}"])
+def test_a_bad_arena_file_is_one_line(capsys, rewards, tmp_path, text):
+    arena = tmp_path / "arena.json"
+    arena.write_text(text)
+    code, _, err = run(capsys, "navigate", "--rewards", rewards, "--goal", "300,150,90",
+                       "--plan-only", "--obstacles", str(arena))
+    assert code == 2
+    assert_one_error(err, str(arena))
+
+
+def test_a_file_with_no_productive_gait_is_refused(capsys, tmp_path):
+    r = paper_rewards("i-shape")
+    for a in r.T:
+        r.T[a][:] = 0.0
+    save(r, tmp_path / "flat.json")
+    code, _, err = run(capsys, "navigate", "--rewards", str(tmp_path / "flat.json"),
+                       "--goal", "100,0,0", "--plan-only")
+    assert code == 2
+    assert_one_error(err, "no productive gait")
+
+
+def test_unreachable_is_reported_with_its_reason(capsys, rewards):
+    code, _, err = run(capsys, "navigate", "--rewards", rewards, "--goal", "300,150,90",
+                       "--plan-only", "--max-nodes", "3")
+    assert code == 1
+    assert_one_error(err, "unreachable", "stopped after 3 lattice nodes")
