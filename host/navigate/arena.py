@@ -45,6 +45,14 @@ class Arena:
         self.circles = np.asarray(self.circles, dtype=float).reshape(-1, 3)
         self._paths = [MplPath(p) for p in self.polygons]
         self._edges = _edges(self.polygons)
+        single = len(self.circles) + len(self.polygons) == 1 and self.bounds is None
+        # one arena per obstacle (itself when it is one), for clear()'s per-obstacle checks
+        self._circle_arenas = [self] if single and len(self.circles) else \
+            [Arena(c[None, :]) for c in self.circles]
+        self._polygon_arenas = [self] if single and self.polygons else \
+            [Arena(polygons=[p]) for p in self.polygons]
+        self._discs = [(p.mean(axis=0), float(np.hypot(*(p - p.mean(axis=0)).T).max()))
+                       for p in self.polygons]
 
     @property
     def empty(self) -> bool:
@@ -123,16 +131,33 @@ class Arena:
 
     def clear(self, poses: np.ndarray, margin: np.ndarray | float) -> np.ndarray:
         """Per pose: the footprint keeps more than ``margin`` mm from every obstacle and
-        wall (with margin 0: it does not touch one)."""
+        wall (with margin 0: it does not touch one). Each obstacle is checked exactly only
+        for the poses whose circumscribed circle (plus margin) reaches it."""
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         margin = np.broadcast_to(np.asarray(margin, dtype=float), (len(poses),))
         ok = np.ones(len(poses), dtype=bool)
         if self.empty or not len(poses):
             return ok
-        dc = self.centre_distance(poses[:, :2])
-        near = dc < R_CIRC + margin
-        if near.any():
-            ok[near] = self.footprint_distance(poses[near]) > margin[near]
+        reach = R_CIRC + margin
+        for (cx, cy, r), one in zip(self.circles, self._circle_arenas, strict=True):
+            near = np.hypot(poses[:, 0] - cx, poses[:, 1] - cy) - r < reach
+            if near.any():
+                ok[near] &= one.footprint_distance(poses[near]) > margin[near]
+        for (c, rad), one in zip(self._discs, self._polygon_arenas, strict=True):
+            near = np.hypot(poses[:, 0] - c[0], poses[:, 1] - c[1]) - rad < reach
+            if near.any():
+                idx = np.flatnonzero(near)
+                idx = idx[one.centre_distance(poses[idx, :2]) < reach[idx]]
+                if len(idx):
+                    ok[idx] &= one.footprint_distance(poses[idx]) > margin[idx]
+        if self.bounds is not None:
+            x0, y0, x1, y1 = self.bounds
+            wall = np.minimum.reduce([poses[:, 0] - x0, x1 - poses[:, 0], poses[:, 1] - y0,
+                                      y1 - poses[:, 1]])
+            near = wall < reach
+            if near.any():
+                walls = Arena(bounds=self.bounds)
+                ok[near] &= walls.footprint_distance(poses[near]) > margin[near]
         return ok
 
     def disk_connected(self, a: np.ndarray, b: np.ndarray, area: tuple[float, ...],
