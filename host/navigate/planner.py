@@ -157,23 +157,43 @@ def _family(lib: Library, s: int, prim: Primitive, st: Settings) -> _Family:
     cycles = np.asarray(st.cycles)
     ends = np.array([Move(s, prim, int(k), sw).displacement for k in cycles])
     costs = np.array([Move(s, prim, int(k), sw).cost for k in cycles])
-    steps = [(0, sw)] if sw else []
-    steps += [(c, x) for c in range(1, int(cycles.max()) + 1) for x in prim.steps]
-    pts, tags = [np.zeros(3)], [0]
-    p = np.zeros(3)
-    for c, x in steps:
-        q = compose(p, np.asarray(x.d))
-        move = math.hypot(q[0] - p[0], q[1] - p[1]) + R_CIRC * math.radians(abs(q[2] - p[2]))
-        n = max(1, math.ceil(move / SAMPLE_MM))
-        t = np.arange(1, n + 1)[:, None] / n
-        pts.extend(p + t * (q - p))
-        tags.extend([c] * n)
-        p = q
-    samples, tag = np.array(pts), np.array(tags)
+    kmax = int(cycles.max())
+    origin = np.asarray(sw.d) if sw else np.zeros(3)
+    starts = [origin]  # the pose at the start of every cycle
+    for _ in range(kmax):
+        starts.append(compose(starts[-1], prim.per_cycle))
+    inner = [np.zeros(3)]  # the poses within one cycle, from its start
+    for x in prim.steps:
+        inner.append(compose(inner[-1], np.asarray(x.d)))
+    inner_a = np.array(inner)
+    c0 = np.array(starts[:-1])  # (kmax, 3)
+    ends_in = compose(c0[:, None, :], inner_a[None, :, :])  # (kmax, L + 1, 3)
+    pts = [np.zeros((1, 3))]
+    tags = [np.zeros(1, dtype=int)]
+    if sw:
+        a, b = np.zeros(3), origin
+        f = _fractions(a, b)
+        pts.append(a + f[:, None] * (b - a))
+        tags.append(np.zeros(len(f), dtype=int))
+    for t in range(len(prim.steps)):
+        f = _fractions(inner_a[t], inner_a[t + 1])
+        a, b = ends_in[:, t, :], ends_in[:, t + 1, :]  # (kmax, 3)
+        seg = a[:, None, :] + f[None, :, None] * (b - a)[:, None, :]  # (kmax, n, 3)
+        pts.append(seg.reshape(-1, 3))
+        tags.append(np.repeat(np.arange(1, kmax + 1), len(f)))
+    samples, tag = np.concatenate(pts), np.concatenate(tags)
     sxy, sth = sigma(sw, prim, tag, np.hypot(samples[:, 0], samples[:, 1]))
     # the margin of a sample also covers the poses between it and its neighbours
     m = margin(sxy, sth, st.k_sigma, st.clearance) + SAMPLE_MM / 2
     return _Family(s, prim, sw, ends, costs, samples, tag, m)
+
+
+def _fractions(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Interpolation points (0, 1] from pose a to b so that no footprint point moves more
+    than SAMPLE_MM between two of them."""
+    move = math.hypot(b[0] - a[0], b[1] - a[1]) + R_CIRC * math.radians(abs(b[2] - a[2]))
+    n = max(1, math.ceil(move / SAMPLE_MM))
+    return np.arange(1, n + 1) / n
 
 
 # ------------------------------------------------------------------ the search
