@@ -228,7 +228,6 @@ def _run(args: argparse.Namespace, rewards: Any, lib: Any, arena: Any, goal: Any
                 try:
                     out = navigate(dev, pose, lib, arena, goal, st, log, args.max_segments)
                 except KeyboardInterrupt:
-                    log("end", arrived=False, interrupted=True)
                     sys.stderr.write(f"interrupted: the robot was stopped; the run is in "
                                      f"{folder}\n")
                     return 130

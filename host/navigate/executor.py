@@ -120,9 +120,11 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
             out.final, last_t = p_end[:3], p_end[3]
             reason = "deviation" if deviated else "segment end"
             out.replans_on_deviation += int(deviated)
-    except BaseException:
+    except BaseException as e:
         with contextlib.suppress(Exception):
             dev.stop()
+        log("end", arrived=False, final=out.final, segments=out.segments,
+            stopped_by=getattr(e, "message", None) or type(e).__name__)
         raise
     out.device_s = float(last_t - first[3])  # the pose source's device clock
     log("end", arrived=out.arrived, final=out.final, error=list(out.error),
