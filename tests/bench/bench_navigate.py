@@ -59,28 +59,42 @@ def pmfc(lib, start: np.ndarray, goal: np.ndarray) -> tuple[float, np.ndarray, l
     return k_rot * r.cost + k_fwd * fwd.cost, track[-1], [start, p, *track]
 
 
+BENCH_NODES = 20_000  # the bound of the 1 m arena's search here (the CLI's is 200,000)
+
+
 def _plan_figures() -> list[Figure]:
+    from host.navigate import Unreachable
+
     lib = build_library(paper_rewards("i-shape"))
     arena = arena_1m()
-    st = Settings(tolerance=(10.0, 10.0))
-    t0 = time.perf_counter()
-    p = plan(lib, arena, START, 0, GOAL, st)
-    wall = time.perf_counter() - t0
-    d, a = error(p.predicted_final, GOAL)
     cost, end, track = pmfc(lib, START, GOAL)
     hits = not arena.clear(np.array(track), 0.0).all()
     pd, pa = error(end, GOAL)
-    return [
-        ("plan, 1 m x 1 m arena, 10 obstacles", f"{wall:.1f} s wall, {p.expanded:,} nodes",
-         "the issue asks for it bounded; --max-nodes 200,000"),
-        ("plan: cost, segments", f"{p.cost:.0f} transitions, {len(p.segments)} segments",
-         f"pMFC rotate-then-translate: {cost:.0f} transitions"),
-        ("plan: predicted final error", f"{d:.1f} mm, {a:.1f} deg (tolerance 10, 10)",
-         f"pMFC: {pd:.1f} mm, {pa:.1f} deg (position only)"),
-        ("obstacles on the way", "none: the footprint keeps its margin",
-         "pMFC's straight line: " + ("hits an obstacle" if hits else "clear")),
-        ("the footprint's reach", f"{R_CIRC:.1f} mm from its centre", "135 x 60 mm"),
-    ]
+    pm = f"pMFC rotate-then-translate: {cost:.0f} transitions, {pd:.1f} mm / {pa:.1f} deg " \
+        "off (position only), " + ("through an obstacle" if hits else "clear of obstacles")
+    figs = []
+    for label, a, goal, start in (
+            ("open floor, (0,0,0) -> (300,150,90)", Arena(), np.array([300.0, 150, 90]),
+             np.zeros(3)),
+            ("1 m x 1 m arena, 10 obstacles, (120,120,0) -> (850,820,90)", arena, GOAL,
+             START)):
+        t0 = time.perf_counter()
+        try:
+            p = plan(lib, a, start, 0, goal, Settings(tolerance=(10.0, 10.0),
+                                                       max_nodes=BENCH_NODES))
+        except Unreachable as e:
+            figs.append((f"plan, {label}", f"{time.perf_counter() - t0:.1f} s wall: "
+                         f"{e.reason}", pm if a is arena else "-"))
+            continue
+        wall = time.perf_counter() - t0
+        d, ang = error(p.predicted_final, goal)
+        other = pm if a is arena else \
+            "pMFC: " + f"{pmfc(lib, start, goal)[0]:.0f} transitions"
+        figs.append((f"plan, {label}", f"{wall:.1f} s wall, {p.expanded:,} nodes, "
+                     f"{p.cost:.0f} transitions, {len(p.segments)} segments, predicted "
+                     f"{d:.1f} mm / {ang:.1f} deg off", other))
+    figs.append(("the footprint's reach", f"{R_CIRC:.1f} mm from its centre", "135 x 60 mm"))
+    return figs
 
 
 def _emulator_figures(goal=(150.0, 0.0, 0.0)) -> list[Figure]:

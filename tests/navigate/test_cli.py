@@ -98,3 +98,34 @@ def test_unreachable_is_reported_with_its_reason(capsys, rewards):
                        "--plan-only", "--max-nodes", "3")
     assert code == 1
     assert_one_error(err, "unreachable", "stopped after 3 lattice nodes")
+
+
+def _navigate_run(folder, plan_json):
+    from host.navigate.executor import LOG_NAME, RunLog
+
+    folder.mkdir()
+    log = RunLog(folder / LOG_NAME)
+    log("start", goal=[300, 150, 90], tolerance=[10, 10],
+        arena={"obstacles": [{"circle": {"x": 150, "y": 75, "r": 40}}]})
+    log("pose", pose=[0, 0, 0], t=0.0, segment=0, cycle=None)
+    log("plan", n=0, reason="start", plan=plan_json)
+    log("pose", pose=[20, 5, 3], t=1.0, segment=0, cycle=1)
+    log("end", arrived=False)
+    log.close()
+    return folder / LOG_NAME
+
+
+def test_plot_draws_a_navigation_run_and_refuses_a_damaged_one(capsys, rewards, tmp_path):
+    code, _, err = run(capsys, "navigate", "--rewards", rewards, "--goal", "300,150,90",
+                       "--plan-only", "--json", str(tmp_path / "plan.json"))
+    assert code == 0, err
+    f = _navigate_run(tmp_path / "go", json.loads((tmp_path / "plan.json").read_text()))
+    code, out, err = run(capsys, "plot", str(tmp_path / "go"))
+    assert code == 0, err
+    png = tmp_path / "go" / "plots" / "navigate.png"
+    assert out.strip() == str(png) and png.stat().st_size > 1000
+    lines = f.read_text().splitlines()
+    f.write_text("\n".join([lines[0], "{not json", *lines[1:]]) + "\n")
+    code, _, err = run(capsys, "plot", str(tmp_path / "go"))
+    assert code == 2
+    assert_one_error(err, "line 2 is not JSON")
