@@ -88,8 +88,10 @@ def _plan_figures() -> list[Figure]:
             continue
         wall = time.perf_counter() - t0
         d, ang = error(p.predicted_final, goal)
+        c2, e2, _ = pmfc(lib, start, goal)
+        d2, a2 = error(e2, goal)
         other = pm if a is arena else \
-            "pMFC: " + f"{pmfc(lib, start, goal)[0]:.0f} transitions"
+            f"pMFC: {c2:.0f} transitions, {d2:.1f} mm / {a2:.1f} deg off (position only)"
         figs.append((f"plan, {label}", f"{wall:.1f} s wall, {p.expanded:,} nodes, "
                      f"{p.cost:.0f} transitions, {len(p.segments)} segments, predicted "
                      f"{d:.1f} mm / {ang:.1f} deg off", other))
