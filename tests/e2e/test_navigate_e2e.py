@@ -88,10 +88,16 @@ class TruthTrack:
         self._thread.start()
 
     def _run(self, rate_hz: float) -> None:
-        for t in self._client.stream(rate_hz):
-            self.poses.append((t["x_mm"], t["y_mm"], t["theta_deg"]))
-            if self._stop.is_set():
-                break
+        from host.errors import DeviceError
+
+        try:
+            for t in self._client.stream(rate_hz):
+                self.poses.append((t["x_mm"], t["y_mm"], t["theta_deg"]))
+                if self._stop.is_set():
+                    break
+        except DeviceError:
+            if not self._stop.is_set():  # the emulator went away while the test ran
+                raise
 
     def stop(self) -> np.ndarray:
         self._stop.set()
@@ -151,8 +157,9 @@ def _navigate(learned: Path, emu, dev, arena, on_record=None):
 
     pose = SimPose(emulator=emu)
     pose.start(dev)
-    return navigate(dev, pose, lib, arena, np.array(GOAL), Settings(tolerance=TOLERANCE),
-                    record), log
+    # a 10 mm, 10 degree lattice: the goal test is exact, and the replans are quicker
+    st = Settings(tolerance=TOLERANCE, lattice=(10.0, 10.0))
+    return navigate(dev, pose, lib, arena, np.array(GOAL), st, record), log
 
 
 @pytest.mark.parametrize("with_obstacle", [False, True], ids=["open", "obstacle"])
@@ -164,9 +171,11 @@ def test_reach_300_150_90(learned, with_obstacle):
     arena = arena_from_dict({"obstacles": [OBSTACLE]}) if with_obstacle else Arena()
     with _robot(Emulator) as (emu, dev):
         track = TruthTrack(emu)
-        out, _log = _navigate(learned, emu, dev, arena)
-        truth = _truth_pose(emu)
-        path = track.stop()
+        try:
+            out, _log = _navigate(learned, emu, dev, arena)
+            truth = _truth_pose(emu)
+        finally:
+            path = track.stop()
     assert out.arrived
     d, a = _error(truth, GOAL)
     assert d <= TOLERANCE[0] and a <= TOLERANCE[1], truth
