@@ -149,7 +149,7 @@ def _plan_only(args: argparse.Namespace, lib: Any, arena: Any, goal: Any, st: An
     from host.states import check_state
 
     s0 = lib.states[0] if args.start_state is None else check_state(
-        args.start_state.strip(), len(lib.states[0]), _behaviours(lib))
+        args.start_state.strip(), lib.mechanisms, lib.behaviours)
     t0 = time.monotonic()
     pl = plan(lib, arena, np.zeros(3), lib.states.index(s0), goal, st)
     wall = time.monotonic() - t0
@@ -162,10 +162,6 @@ def _plan_only(args: argparse.Namespace, lib: Any, arena: Any, goal: Any, st: An
 
         plots.plot_navigation(arena, [pl.to_json()], [], args.plot, pl.goal, st.tolerance)
     return 0
-
-
-def _behaviours(lib: Any) -> int:
-    return max(int(c) for s in lib.states for c in s) + 1
 
 
 def print_plan(pl: Any, wall: float | None = None) -> None:

@@ -87,6 +87,8 @@ class Library:
     primitives: list[Primitive]
     steps: dict[tuple[int, int], Step]
     unit: str  # "s" (learned durations) or "transitions"
+    mechanisms: int = 2
+    behaviours: int = 2
     cache: dict = field(default_factory=dict)  # the planner's moves, per settings
 
     def switch(self, src: int, dst: int) -> Step | None:
@@ -110,7 +112,8 @@ def build_library(rewards: Rewards, top: int = DEFAULT_TOP) -> Library:
         raise UsageError("the rewards file has no productive gait: no gait of any task beats "
                          "standing still", "learn again (more rounds, or another surface), "
                          "or check the file with `manduca optimize`")
-    return Library(list(rewards.states), prims, steps, unit)
+    return Library(list(rewards.states), prims, steps, unit, rewards.mechanisms,
+                   rewards.behaviours)
 
 
 def _primitive(rewards: Rewards, steps: dict[tuple[int, int], Step], task: str, rank: int,
