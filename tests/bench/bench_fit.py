@@ -17,10 +17,9 @@ import os
 import time
 from pathlib import Path
 
-import protocol
-from hil_sim import SimCore, fit, params, presets
+from hil_sim import fit
 from hil_sim.executor import Executor
-from hil_sim.lockstep import LockstepHost
+from tests.bench.bench_sim import lib_factor
 
 TARGETS = Path(fit.__file__).resolve().parent / "targets"
 ROUNDS = 3
@@ -38,23 +37,6 @@ def _evals_per_s(workers: int, n: int) -> float:
         t0 = time.perf_counter()
         ex.map(fit.evaluate, _jobs(n))
         return n / (time.perf_counter() - t0)
-
-
-def _factor(moving: bool, sets: dict[str, float], device_s: float = 20.0) -> float:
-    with SimCore(presets.resolve("midline-s", "table", sets=sets), 1, owner="bench") as core:
-        host = LockstepHost(core)
-        host.run(0.5)
-        host.hello()
-        pid = protocol.config_param("watchdog_ms").id
-        host.expect("SET_CONFIG", {"param": pid, "mech": 0, "value": 60000.0})
-        host.calibrate()
-        if moving:
-            host.expect("RUN_GAIT", {"states": [0, 3], "cycles": 0, "dwell_ms": 0})
-        t0 = time.perf_counter()
-        for _ in range(int(device_s)):
-            core.step(1000)
-            core.read()
-        return device_s / (time.perf_counter() - t0)
 
 
 def _paper_residuals() -> list[tuple[str, str, str]]:
@@ -79,18 +61,12 @@ def run() -> list[tuple[str, str, str]]:
         (f"fit evaluations per second, {cores} workers (one per core)", f"{many:.2f}",
          f"{many / one:.2f}x the 1-worker rate; ideal {cores}x on an idle machine"),
     ]
-    spreads = [("default spread", {})]
-    if "spread" in params.names():
-        spreads.append(("--spread 0", {"spread": 0.0}))
-    for label, sets in spreads:
-        rest, hop = _factor(False, sets), _factor(True, sets)
+    for label, sets in (("default spread", {}), ("--spread 0", {"spread": 0.0})):
+        rest, hop = lib_factor(False, sets=sets), lib_factor(True, sets=sets)
         rows.append((f"real-time factor, library free-running at rest, {label}", f"{rest:.0f}x",
                      "goal >= 100x"))
         rows.append((f"real-time factor, library free-running, hop gait, {label}", f"{hop:.0f}x",
                      "goal >= 100x during motion, aim 300x"))
-    if len(spreads) == 1:
-        rows.append(("real-time factor at --spread 0", "n/a",
-                     "this build's sim_params_t has no spread field"))
     return rows + _paper_residuals()
 
 

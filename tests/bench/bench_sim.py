@@ -25,8 +25,10 @@ def _goal(factor: float) -> str:
     return goal(factor >= 100, GOAL)
 
 
-def _lib_factor(moving: bool, device_s: float = 20.0) -> float:
-    with SimCore(presets.resolve("midline-s", "table"), 1, owner="bench") as core:
+def lib_factor(moving: bool, device_s: float = 20.0, sets: dict[str, float] | None = None
+               ) -> float:
+    """Real-time factor of the library stepped directly, at rest or running the hop."""
+    with SimCore(presets.resolve("midline-s", "table", sets=sets), 1, owner="bench") as core:
         host = LockstepHost(core)
         host.run(0.5)
         host.hello()
@@ -140,8 +142,8 @@ def _anchor_rows() -> list[tuple[str, str, str]]:
 
 def run() -> list[tuple[str, str, str]]:
     anchor = _anchor_rows()
-    idle = _lib_factor(moving=False)
-    moving = _lib_factor(moving=True)
+    idle = lib_factor(moving=False)
+    moving = lib_factor(moving=True)
     runner = _runner_factor()
     ping_ms, ping_dev_ms, ping_factor = _ping_figures()
     gait_factor, cycles = _gait_factor()
