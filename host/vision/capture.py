@@ -23,6 +23,10 @@ import numpy as np
 
 from host.errors import UsageError
 
+# OpenCV's backends log a WARN line of their own for a camera that does not open; the
+# source says so in one line with a hint, so only OpenCV's errors are let through
+cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+
 
 class Capture(Protocol):
     size: tuple[int, int]
