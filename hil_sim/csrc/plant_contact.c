@@ -144,12 +144,13 @@ static void setup_contacts(plant_t *pl, contact_problem_t *cp, const double rel[
          * the contact's own re-seating factor multiplies it */
         for (int k = 0; k < PLANT_CONTACT_ELEMS; k++) {
             cp->pw[e][k] = pw[k];
-            cp->fk[e][k] = pl->end_mu[e] * pl->seat[e] * plant_surface_factor(pl, wx - st * cp->y[k], wy + ct * cp->y[k]);
+            double field = plant_surface_factor(pl, wx - st * cp->y[k], wy + ct * cp->y[k]);
+            cp->fk[e][k] = pl->end_mu[e] * pl->seat[e] * field;
         }
         if (p->mech_type[e] == SIM_MECH_VIRTUAL_GRIP) {
             double mu = p->mu[pl->material[e]];
             cp->mu_plus[e] = cp->mu_minus[e] = mu;
-            /* the friction tensor of the contact (plant.h): sideways / lengthwise */
+            /* the contact's friction tensor (sim_api.h mu_lat_ratio): sideways / lengthwise */
             cp->mu_lat[e] = mu * p->mu_lat_ratio[pl->material[e] == SIM_MAT_HARD ? 1 : 0];
         } else {
             /* the clutch's free direction in robot x: the way this end moves when its
