@@ -43,3 +43,23 @@ def sim_dir(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
     d = tmp_path / "manduca-sim"
     monkeypatch.setenv("MANDUCA_SIM_DIR", str(d))
     return d
+
+
+@pytest.fixture
+def emu(real_lib: str):
+    """The default emulated robot at 20x real time over its pty (fault and I2C tests)."""
+    from hil_sim import Emulator
+
+    with Emulator(speed=20) as e:
+        yield e
+
+
+@pytest.fixture
+def host(emu):
+    """A frame-level host on `emu`, handshake done."""
+    from .framehost import FrameHost
+
+    h = FrameHost(emu)
+    h.ready(timeout_ms=1500)
+    yield h
+    h.close()

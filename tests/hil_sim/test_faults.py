@@ -17,20 +17,6 @@ from hil_sim import Emulator, ObserverClient
 from .framehost import ERRORS, MODES, RESULTS, FrameHost, fault_bit
 
 
-@pytest.fixture
-def emu(real_lib: str):
-    with Emulator(speed=20) as e:
-        yield e
-
-
-@pytest.fixture
-def host(emu: Emulator):
-    h = FrameHost(emu)
-    h.ready(timeout_ms=1500)
-    yield h
-    h.close()
-
-
 def _motors_stopped(emu: Emulator, device_s: float = 0.3) -> bool:
     emu.wait_device(device_s)
     return emu.truth()["duty"] == [0.0, 0.0]

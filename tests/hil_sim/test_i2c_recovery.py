@@ -19,20 +19,6 @@ from tests.clihelp import run
 from .framehost import ERRORS, MODES, RESULTS, FrameHost, fault_bit
 
 
-@pytest.fixture
-def emu(real_lib: str):
-    with Emulator(speed=20) as e:
-        yield e
-
-
-@pytest.fixture
-def host(emu: Emulator):
-    h = FrameHost(emu)
-    h.ready(timeout_ms=1500)
-    yield h
-    h.close()
-
-
 def _sensor_faulted(host: FrameHost) -> bool:
     return bool(host.status()["faults"] & fault_bit("sensor"))
 
