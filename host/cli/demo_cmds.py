@@ -173,15 +173,17 @@ def _run_demo(preset: str, surface: str, seed: int, speed: float, rounds: int, c
 
 
 # A Python heartbeat thread on a busy 2-core machine was seen to miss by up to ~25 ms of
-# wall time; give it twice that.
-HEARTBEAT_WALL_WINDOW_S = 0.05
+# wall time, and by more than 50 ms with a CPU hog on both cores (`make test-stress`: a
+# learn at 40x faulted the link watchdog); give it half a second.
+HEARTBEAT_WALL_WINDOW_S = 0.5
 
 
 def relax_link_watchdog(dev: Any, speed: float) -> None:
     """Widen the link watchdog only when the emulator runs so fast that its window, in wall
-    time, is shorter than a Python heartbeat can be relied on (500 ms of device time is 50 ms
-    of wall time at 10x). Then it gets 50 ms of wall time (RAM only, not saved); at 10x and
-    slower the firmware's default stands. speed 0 (free-running) is taken as 1000x."""
+    time, is shorter than a Python heartbeat can be relied on (the default 500 ms of device
+    time is 50 ms of wall time at 10x). Then it gets 0.5 s of wall time (RAM only, not saved;
+    at most the firmware's 60 s); at real time the firmware's default stands. speed 0
+    (free-running) is taken as 1000x."""
     import math
 
     import protocol

@@ -11,7 +11,7 @@ import json
 import math
 import signal
 import sys
-import time
+import threading
 from typing import Any
 
 from host.cli.common import add_set_options
@@ -182,7 +182,11 @@ def cmd_run(args: argparse.Namespace) -> int:
                    symlink=None if args.symlink in ("", "none") else args.symlink,
                    config_path=args.config, observer_port=args.observer_port,
                    sets=args.set_values)
-    previous = signal.signal(signal.SIGTERM, _sigterm)
+    # Ctrl-C and SIGTERM only set a flag that the serving loop polls: an exception raised
+    # asynchronously in the main thread could land while it holds the runner's lock
+    stop = threading.Event()
+    previous = {sig: signal.signal(sig, lambda _s, _f: stop.set())
+                for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         host, port = emu.observer
         print(f"manduca-sim: serial {emu.pty_path} (link {emu.symlink or 'none'})", flush=True)
@@ -193,24 +197,20 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(f"manduca-sim: {args.preset} on {args.surface}, seed {args.seed}, "
               f"{emu.resolved.voltage:g} V{sets}, speed {args.speed:g}x; Ctrl-C stops",
               file=sys.stderr, flush=True)
-        _serve(emu, args.duration)
-    except KeyboardInterrupt:
+        _serve(emu, args.duration, stop)
+    except KeyboardInterrupt:  # a Ctrl-C before the handlers were in place
         pass
     finally:
         emu.close()
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     print("manduca-sim: stopped", file=sys.stderr, flush=True)
     return 0
 
 
-def _sigterm(signum: int, frame: Any) -> None:
-    raise KeyboardInterrupt
-
-
-def _serve(emu: Any, duration: float | None) -> None:
+def _serve(emu: Any, duration: float | None, stop: threading.Event) -> None:
     start = emu.device_time()
-    while True:
-        time.sleep(0.2)
+    while not stop.wait(0.2):
         t = emu.device_time()  # raises DeviceError if the loop died
         if duration is not None and t - start >= duration:
             return

@@ -90,13 +90,17 @@ def test_learn_optimise_gait_matches_prediction(fast_emulator, tmp_path):
     assert (run.path / "gaits" / f"{'-'.join(best.states)}.json").is_file()
 
 
+# 20x and 3 rounds: the Ctrl-C must land mid-run, and at 40x with 2 rounds a learner on a
+# machine with a CPU hog on both cores once finished all 24 trials before the signal came
+@pytest.mark.parametrize("fast_emulator", [{"speed": 20.0}], indirect=True)
 def test_resume_after_ctrl_c_and_kill_loses_and_repeats_nothing(fast_emulator, tmp_path):
     url = fast_emulator.serial_url
     args = ["--port", url, "--quiet"]
     trials = tmp_path / "r" / "trials.jsonl"
-    p = manduca("learn", *args, "--pose", "sim", "--rounds", "2", "--settle", "0.2",
+    p = manduca("learn", *args, "--pose", "sim", "--rounds", "3", "--settle", "0.2",
                 "--name", "r", "--runs-dir", str(tmp_path))
     _wait_lines(trials, 6, p)
+    assert p.poll() is None, "the learner ended before the Ctrl-C"
     p.send_signal(signal.SIGINT)  # Ctrl-C
     out, err = p.communicate(timeout=30)
     assert p.returncode == 130, err
@@ -114,11 +118,11 @@ def test_resume_after_ctrl_c_and_kill_loses_and_repeats_nothing(fast_emulator, t
     final = _lines(trials)
     assert final[:len(second)] == second
     slots = _learned_slots(trials)
-    assert Counter(slots) == Counter(range(24)), "every scheduled trial exactly once"
+    assert Counter(slots) == Counter(range(36)), "every scheduled trial exactly once"
     recs = [json.loads(ln) for ln in final]
     assert [r["i"] for r in recs] == list(range(len(recs)))
     rewards = json.loads((tmp_path / "r" / "rewards.json").read_text())
-    assert all(rewards["n"][i][j] == 2 for i in range(4) for j in range(4) if i != j)
+    assert all(rewards["n"][i][j] == 3 for i in range(4) for j in range(4) if i != j)
 
 
 def test_fault_mid_learning_pauses_keeps_data_and_resumes(fast_emulator, tmp_path):

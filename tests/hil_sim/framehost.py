@@ -49,8 +49,16 @@ class FrameHost:
 
     def wait(self, pred: Callable[[Any], bool], device_s: float, since: int = 0) -> Any | None:
         """First frame (received after index ``since``) matching ``pred`` within
-        ``device_s`` of device time; None if none came."""
+        ``device_s`` of device time; None if none came.
+
+        Bytes the device sent before the deadline can still be on their way when the
+        deadline passes (the pty hands them over asynchronously, and at 20x real time a
+        loaded machine's few ms of that are many ms of device time), so at the deadline a
+        PING is sent and its PONG awaited: the link keeps order, so everything sent before
+        it is in. A frame that carries the device clock (``t_ms``) and came after the
+        deadline by that clock does not count."""
         end = self.emu.device_time() + device_s
+        fw_end_ms = (end + self._firmware_offset_s()) * 1000.0 + 1.0  # whole ms
         wall_end = time.monotonic() + 30.0
         idx = since
         while True:
@@ -60,8 +68,21 @@ class FrameHost:
                     return f
             idx = len(self.frames)
             if self.emu.device_time() >= end or time.monotonic() > wall_end:
-                self.pump()
-                return next((f for f in self.frames[idx:] if pred(f)), None)
+                self._barrier(end + 5.0, wall_end + 30.0)
+                return next((f for f in self.frames[idx:] if pred(f)
+                             and f.fields.get("t_ms", 0) <= fw_end_ms), None)
+
+    def _firmware_offset_s(self) -> float:
+        """The firmware's clock minus the emulator's device time (they differ after a reset)."""
+        return float(self.emu.truth()["device_t_s"]) - self.emu.device_time()
+
+    def _barrier(self, device_end: float, wall_end: float) -> None:
+        """Send a PING and read until its PONG (a dropped link: until ``device_end``)."""
+        seq = self.send("PING", {"token": 0xBA221E5})
+        while self.emu.device_time() < device_end and time.monotonic() < wall_end:
+            for f in self.pump():
+                if f.name == "PONG" and f.seq == seq:
+                    return
 
     def request(self, name: str, fields: dict[str, Any] | None = None,
                 device_s: float = 1.0) -> Any | None:

@@ -26,7 +26,9 @@ def _manduca(*args: str, timeout: float = 120) -> subprocess.CompletedProcess[st
 
 
 def _start(*args: str) -> tuple[subprocess.Popen[str], str, str, int]:
-    proc = subprocess.Popen([sys.executable, "-m", "host.cli.main", "sim", *args], cwd=ROOT,
+    # -X faulthandler: _stop() can make a process that does not stop dump every thread
+    proc = subprocess.Popen([sys.executable, "-X", "faulthandler", "-m", "host.cli.main", "sim",
+                             *args], cwd=ROOT,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             env=os.environ.copy())
     assert proc.stdout is not None
@@ -38,6 +40,19 @@ def _start(*args: str) -> tuple[subprocess.Popen[str], str, str, int]:
     return proc, m1.group(1), m1.group(2), int(m2.group(1))
 
 
+def _stop(proc: subprocess.Popen[str], sig: int = signal.SIGINT) -> tuple[str, str]:
+    """Send ``sig`` and collect the output. A process still running 60 s later (a hang,
+    not slowness: it stops in well under a second) is made to dump its threads' stacks
+    (SIGABRT under -X faulthandler) into the failure message."""
+    proc.send_signal(sig)
+    try:
+        return proc.communicate(timeout=60)
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGABRT)
+        out, err = proc.communicate(timeout=30)
+        raise AssertionError(f"`manduca sim` did not stop on signal {sig}:\n{err}") from None
+
+
 def _hello(url: str) -> dict:
     from .framehost import FrameHost
 
@@ -47,6 +62,9 @@ def _hello(url: str) -> dict:
 
         def device_time(self) -> float:
             return self.obs.device_time()
+
+        def truth(self) -> dict:
+            return self.obs.truth()
 
     obs = ObserverClient(discover()[0].observer)
     host = FrameHost(_Clock(obs), url=url)  # type: ignore[arg-type]
@@ -72,8 +90,7 @@ def test_run_prints_two_lines_serves_and_stops_on_ctrl_c(real_lib: str, sim_dir:
             t0 = obs.device_time()
             assert obs.wait_device(0.2) >= t0 + 0.2 - 1e-6  # device clock is whole us
     finally:
-        proc.send_signal(signal.SIGINT)
-        out, err = proc.communicate(timeout=20)
+        out, err = _stop(proc)
     assert proc.returncode == 0, err
     assert "Traceback" not in err and "stopped" in err
     assert not os.path.lexists(link) and discover() == []
@@ -81,8 +98,7 @@ def test_run_prints_two_lines_serves_and_stops_on_ctrl_c(real_lib: str, sim_dir:
 
 def test_sigterm_also_shuts_down_cleanly(real_lib: str) -> None:
     proc, _, link, _ = _start("--speed", "2")
-    proc.send_signal(signal.SIGTERM)
-    proc.communicate(timeout=20)
+    _stop(proc, signal.SIGTERM)
     assert proc.returncode == 0 and not os.path.lexists(link)
 
 
@@ -96,8 +112,7 @@ def test_two_emulators_get_two_symlinks_and_tcp(real_lib: str, sim_dir: Path) ->
         assert tcp and tcp > 0
     finally:
         for p in (a, b):
-            p.send_signal(signal.SIGINT)
-            p.communicate(timeout=20)
+            _stop(p)
     assert a.returncode == b.returncode == 0
 
 
