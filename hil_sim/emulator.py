@@ -166,6 +166,13 @@ class Emulator:
         machine) and moved its device-to-wall mapping forward instead of bursting."""
         return self._runner.pacer.stalls
 
+    def stalled_device_s(self, since_wall: float) -> float:
+        """Device seconds the clock fell behind its line in wall time through the stalls
+        after ``since_wall`` (time.monotonic()) among the latest 256: what a host's
+        clock model fitted before then cannot know."""
+        with self._runner.lock:
+            return sum(lag for wall, lag in self._runner.pacer.stall_log if wall > since_wall)
+
     def inject(self, kind: str, **params: Any) -> None:
         self._check_running()
         self._runner.inject(kind, **params)

@@ -14,6 +14,7 @@ to sleep.
 from __future__ import annotations
 
 import time
+from collections import deque
 from collections.abc import Callable
 
 WALL_QUANTUM_S = 0.002  # a paced loop wakes about every 2 ms of wall time
@@ -44,6 +45,8 @@ class Pacer:
         self._wall0 = clock()
         self._dev0 = 0.0
         self.stalls = 0  # times the mapping was moved forward after falling behind
+        # the latest stalls: (wall time, device seconds the clock fell behind its line)
+        self.stall_log: deque[tuple[float, float]] = deque(maxlen=256)
 
     def rebase(self, device_s: float) -> None:
         """From now on, ``device_s`` corresponds to the present wall time."""
@@ -77,6 +80,7 @@ class Pacer:
         wait = self.deadline(device_s) - self._clock()
         if wait < -self.slack_s:
             self.stalls += 1
+            self.stall_log.append((self._clock(), -wait * self.speed))
             self.rebase(device_s)
             return 0.0
         return max(0.0, wait)

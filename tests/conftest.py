@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import signal
 from typing import NoReturn
 
 import pytest
@@ -20,6 +21,14 @@ from hypothesis import settings
 # cores, so a cheap example can still stall past hypothesis's default 200 ms
 settings.register_profile("manduca", deadline=None)
 settings.load_profile("manduca")
+
+# Tests press Ctrl-C on CLI subprocesses (SIGINT) and expect what a user gets. A shell that
+# starts `make test` in the background without job control (`make test &` in a script, as
+# tests/tools/stress.sh and CI wrappers may) hands it SIGINT ignored; every child inherits
+# that through exec, and Python then never raises KeyboardInterrupt, so the signal would
+# be lost. exec resets a handler (not an ignore) to the default: take the default here.
+if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_addoption(parser: pytest.Parser) -> None:

@@ -15,8 +15,9 @@
  *                      encoder, swapped motor leads) or, once homed, left
  *                      [-1 mm, travel + 1 mm] (motor.h). Latched.
  *   sensor             I2C NACK/timeout (3 in a row), wrong WHO_AM_I, a config
- *                      that does not read back, no new data for 50 ms, or 25
- *                      implausible samples in a row (|a| far from 1 g). Latched;
+ *                      that does not read back, no new data for 50 ms, or a
+ *                      leaky count of implausible samples at 25 (|a| far from 1 g;
+ *                      estimator.h). Latched;
  *                      CLEAR_FAULT raises it again while the sensor is still bad.
  *                      One bit for all sensors, but each mechanism's sensor fault
  *                      gets its own FAULT event (raised has the sensor bit, mech

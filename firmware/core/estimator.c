@@ -94,12 +94,14 @@ bool estimator_update(estimator_t *e, const int16_t mg[3], uint8_t sensor_axes)
     e->n2 = (float)n2;
     if (!plausible(n2, u, w)) {
         e->implausible_total++;
-        if (e->implausible_run < 0xFFFFu) {
-            e->implausible_run++;
+        if (e->implausible_run < ESTIMATOR_IMPLAUSIBLE_RUN) {
+            e->implausible_run++; /* capped: one plausible sample ends the fault */
         }
         return false;
     }
-    e->implausible_run = 0;
+    if (e->implausible_run > 0) {
+        e->implausible_run--;
+    }
     if (!e->primed) {
         e->u = u;
         e->w = w;

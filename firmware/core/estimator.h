@@ -15,7 +15,13 @@
  * with ESTIMATOR_ALPHA (at the 400 Hz ODR: ~-3 dB at 14 Hz); psi is the angle of
  * the filtered vector minus the calibrated rest angle. A sample is implausible
  * when |a| is outside [0.7 g, 1.3 g] or its in-plane part is under 0.5 g; it is
- * not used, and ESTIMATOR_IMPLAUSIBLE_RUN of them in a row make the sensor faulty.
+ * not used. They are counted with a leak (+1 for an implausible sample, -1 for a
+ * plausible one, held within 0..ESTIMATOR_IMPLAUSIBLE_RUN), and the sensor is faulty
+ * while the count is at ESTIMATOR_IMPLAUSIBLE_RUN: after that many in a row, or when
+ * its samples are implausible more often than not (noise, a failing part: after about
+ * 25 / (2p - 1) samples at a fraction p), which a count of samples in a row can miss
+ * for seconds (at p = 0.8 a run of 25 takes ~1 s on average). One plausible sample
+ * ends it (the app latches the fault).
  *
  * Acceleration gate: the accelerometer measures gravity plus the capsule's own
  * acceleration a_c, and reads a_c as tilt. A plausible sample whose magnitude
@@ -62,7 +68,7 @@ typedef struct {
     float n2;                 /* |a|^2 of the last sample, mg^2 */
     float weight;             /* acceleration-gate weight of the last plausible sample */
     uint32_t gated_total;     /* plausible samples weighted down by the gate */
-    uint16_t implausible_run; /* implausible samples in a row */
+    uint16_t implausible_run; /* leaky count: +1 implausible, -1 plausible, 0..RUN */
     uint32_t samples, implausible_total;
 } estimator_t;
 
@@ -77,7 +83,7 @@ void estimator_set_rest(estimator_t *e, float rest_deg, float g2_ref);
 /* Acceleration-gate weight of a sample with |a|^2 = n2 (mg^2), 0..1. */
 float estimator_gate_weight(const estimator_t *e, float n2);
 
-/* Too many implausible samples in a row. */
+/* Too many implausible samples: the leaky count reached ESTIMATOR_IMPLAUSIBLE_RUN. */
 bool estimator_faulty(const estimator_t *e);
 
 /* Filtered contact angle relative to rest, degrees. */

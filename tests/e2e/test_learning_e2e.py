@@ -90,8 +90,8 @@ def test_learn_optimise_gait_matches_prediction(fast_emulator, tmp_path):
     assert (run.path / "gaits" / f"{'-'.join(best.states)}.json").is_file()
 
 
-# 20x and 3 rounds: the Ctrl-C must land mid-run, and at 40x with 2 rounds a learner on a
-# machine with a CPU hog on both cores once finished all 24 trials before the signal came
+# 20x and 3 rounds leave the Ctrl-C seconds to land mid-run on a loaded machine (2 rounds
+# at 40x are over in about 2 s of wall time); the premise is checked before it is sent
 @pytest.mark.parametrize("fast_emulator", [{"speed": 20.0}], indirect=True)
 def test_resume_after_ctrl_c_and_kill_loses_and_repeats_nothing(fast_emulator, tmp_path):
     url = fast_emulator.serial_url

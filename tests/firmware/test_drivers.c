@@ -175,6 +175,24 @@ void test_estimator_filter_and_implausible(void)
     CHECK(estimator_faulty(&e));
     CHECK(estimator_update(&e, tilt, 0));
     CHECK(!estimator_faulty(&e));
+    /* noise: three implausible samples to one plausible never make a run of 25, but the
+     * leaky count climbs by 2 every 4 samples and faults; a plausible majority never does */
+    estimator_reset(&e);
+    for (int i = 0; i < 60; i++) {
+        estimator_update(&e, tilt, 0);
+    }
+    unsigned n = 0;
+    while (!estimator_faulty(&e) && n < 400) {
+        estimator_update(&e, (n % 4 == 3) ? tilt : shock, 0);
+        n++;
+    }
+    CHECK(estimator_faulty(&e));
+    CHECK(n <= 60);
+    estimator_reset(&e);
+    for (int i = 0; i < 400; i++) {
+        estimator_update(&e, (i % 2 == 0) ? shock : tilt, 0);
+        CHECK(!estimator_faulty(&e));
+    }
 }
 
 /* a sample of angle deg and magnitude g_mg, axes 0 (+x, +z) */

@@ -103,10 +103,15 @@ def test_accel_bias_makes_samples_implausible(emu: Emulator, host: FrameHost) ->
     assert _motors_stopped(emu)
 
 
-def test_accel_noise_is_caught(emu: Emulator, host: FrameHost) -> None:
+@pytest.mark.parametrize("g", [1.0, 0.5])
+def test_accel_noise_is_caught(emu: Emulator, host: FrameHost, g: float) -> None:
+    """Noise of 1 g rms leaves ~18 % of samples plausible, 0.5 g ~43 %: runs of 25
+    implausible samples in a row are rare (at 0.5 g, next to none in 2 s), the leaky
+    count (estimator.h) climbs and faults within a few hundred samples, wherever in the
+    noise the injection falls."""
     mark = len(host.frames)
     _start_gait(emu, host)
-    emu.inject("accel_noise", mech=2, g=1.0)
+    emu.inject("accel_noise", mech=2, g=g)
     assert _fault_event(host, "sensor", 2.0, since=mark) is not None
     assert _motors_stopped(emu)
 
