@@ -9,9 +9,9 @@ from timestamped answers: PONG.device_us and INFO.device_us (the sample's host t
 is the midpoint of the request and its answer) and TELEMETRY.t_us (a u32 that wraps
 every 71.6 min; it is unwrapped against the model's prediction). ``rate`` is a least
 squares slope over a window of recent samples; until two samples span enough time it
-is assumed to be 1.0. A device reset (its stamps go back) restarts the window but keeps
-the rate, which a reset does not change, until the new window spans 0.2 s. Host
-timeouts about device behaviour are written in device seconds and converted with
+is assumed to be 1.0. A sample whose stamp goes back, or lies below half the model's
+prediction, is a device reset: the window starts again. Host timeouts about device
+behaviour are written in device seconds and converted with
 :meth:`DeviceClock.host_seconds`.
 """
 
@@ -25,7 +25,6 @@ from dataclasses import dataclass
 U32 = 1 << 32
 _WINDOW = 64  # samples kept for the fit
 _MIN_SPAN_S = 0.005  # host seconds two samples must span before the rate is trusted
-_REFIT_SPAN_S = 0.2  # host seconds a window must span to replace a rate already known
 _MIN_GAP_S = 0.01  # host seconds between samples kept (decimates 1 kHz telemetry)
 _MAX_RATE = 10_000.0
 _MIN_RATE = 1e-3
@@ -71,11 +70,14 @@ class DeviceClock:
     def observe(self, host_s: float, device_s: float) -> None:
         """Add one (host time, device time) pair and refit."""
         with self._lock:
-            if self._samples and device_s < self._samples[-1].device_s - 0.001:
-                # device stamps only grow: going back is a reset. It restarts the clock,
-                # not its rate (the same crystal, the same emulator speed): the rate is
-                # kept until the new window spans _REFIT_SPAN_S
+            if self._samples and (device_s < self._samples[-1].device_s - 0.001 or (
+                    self._rate_known and device_s < 0.5 * self._predict(host_s))):
+                # device stamps only grow: going back is a reset, and so is a clock at less
+                # than half of where it should be (a reset soon after boot, whose new clock
+                # has passed the last stamp before the first answer since; a stall cannot
+                # halve a clock, and a false alarm only restarts the fit)
                 self._samples.clear()
+                self._rate_known = False
             if len(self._samples) >= 2 and host_s - self._samples[-1].host_s < _MIN_GAP_S:
                 return  # keep the window long in time: one sample per _MIN_GAP_S
             self._samples.append(ClockSample(host_s, device_s))
@@ -107,14 +109,7 @@ class DeviceClock:
     def _fit(self) -> None:
         s = list(self._samples)
         self._ref = s[-1].host_s
-        span = s[-1].host_s - s[0].host_s
-        if self._rate_known and span < _REFIT_SPAN_S:
-            # a few samples close together give a poor slope (each stamp lies somewhere in
-            # its round trip): keep the known rate, take the offset from the newest samples
-            newest = sorted(x.device_s + self._rate * (self._ref - x.host_s) for x in s[-4:])
-            self._offset = newest[len(newest) // 2]
-            return
-        if len(s) >= 2 and span >= _MIN_SPAN_S:
+        if len(s) >= 2 and s[-1].host_s - s[0].host_s >= _MIN_SPAN_S:
             kept = s
             fit = _line(s)
             if fit is not None and len(s) >= 5:  # drop outliers (a late wake-up), refit
@@ -161,7 +156,10 @@ class DeviceClock:
     def device_at(self, host_s: float) -> float:
         """Device seconds at a host monotonic time."""
         with self._lock:
-            return self._offset + self._rate * (host_s - self._ref)
+            return self._predict(host_s)
+
+    def _predict(self, host_s: float) -> float:
+        return self._offset + self._rate * (host_s - self._ref)
 
     def now(self) -> float:
         """Device seconds now, extrapolated from the model."""

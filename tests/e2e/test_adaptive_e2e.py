@@ -6,7 +6,7 @@ The check is about gaits that 20 fixed rounds actually decide: each test first c
 from the fixed run's own rewards.json (mean, std, n per transition), the posterior
 probability that the fixed run's best gait is the best (every circuit and standing still
 scored on 4000 draws of the mean matrices, N(mean, std^2 / n)); a decided gait has it
->= 0.99, an undecided one (a near-tie) below 0.9. These are seed 1's floor: on seed 3,
+>= 0.98 (DECIDED), an undecided one (a near-tie) below 0.9. These are seed 1's floor: on seed 3,
 20 fixed rounds do not decide i-shape translate+x (01,10,11 7.50 / 7.39, P 0.87), and on
 seeds 2 and 3 they pick standing still for midline-s rotate- (P 0.75, 0.66), still a
 near-tie; the premise checks say so if the setup changes.
@@ -93,6 +93,10 @@ from tests.e2e.conftest import manduca
 
 pytestmark = pytest.mark.e2e
 TARGET = 0.95  # the CLI's default --confidence
+# P(best) from which 20 fixed rounds count as deciding a gait. Over a pty the run's timing
+# moves the plant's draws, so P moves from run to run: 0.989 for i-shape translate+x within
+# epsilon 2 once with a CPU hog on both cores (make test-stress), 1.000 otherwise
+DECIDED = 0.98
 
 
 def _learn(url: str, tmp: Path, name: str, *extra: str) -> tuple[Path, str]:
@@ -189,7 +193,7 @@ def test_adaptive_reaches_the_decided_gaits_with_fewer_transitions(fast_emulator
     eps = float(extra[extra.index("--epsilon") + 1]) if "--epsilon" in extra else 0.0
     for t in tasks:  # the premise: 20 fixed rounds decide these gaits (to within epsilon)
         p = _p_best(rf, t, gf[t], eps=eps)
-        assert p >= 0.99, (f"20 fixed rounds no longer decide {t} ({gf[t]}, P(best within "
+        assert p >= DECIDED, (f"20 fixed rounds no longer decide {t} ({gf[t]}, P(best within "
                            f"{eps}) {p:.3f}): re-measure the setup of this test")
     adaptive, err = _learn(url, tmp_path, "adaptive", "--adaptive", "--tasks", ",".join(tasks),
                            *extra)

@@ -43,21 +43,33 @@ def test_telemetry_stamps_unwrap_across_the_u32_wrap() -> None:
         assert got == pytest.approx((start_us + (host - 10.0) * 1e6) / 1e6, abs=1e-6)
 
 
-def test_device_reset_restarts_the_clock_not_its_rate() -> None:
+def test_device_reset_restarts_the_fit() -> None:
     c = DeviceClock()
     for i in range(5):
-        c.observe(i * 0.02, 100.0 + 20.0 * i * 0.02)  # an emulator at 20x
-    assert c.rate == pytest.approx(20.0)
+        c.observe(i * 0.02, 100.0 + i * 0.02)
     c.observe(0.2, 0.001)  # the device clock went back: it was reset
-    assert c.samples == 1 and c.rate_known and c.rate == pytest.approx(20.0)
-    assert c.device_at(0.25) == pytest.approx(0.001 + 20.0 * 0.05)  # the new clock, same rate
-    # a second sample close by says little about the slope: the known rate stands
-    c.observe(0.21, 0.001 + 20.0 * 0.01 + 0.004)  # 4 ms of stamp error in its round trip
+    assert c.samples == 1 and not c.rate_known
+
+
+def test_a_reset_soon_after_boot_is_seen_though_the_stamps_still_grow() -> None:
+    c = DeviceClock()
+    for i in range(5):
+        c.observe(i * 0.02, 0.1 + 20.0 * i * 0.02)  # 20x, the last stamp at 1.7 s
+    # rebooted at host 0.21; the first answer since, at 0.3, stamps 1.8 s: past the last
+    # stamp, but the model expected 6.1
+    c.observe(0.3, 1.8)
+    assert c.samples == 1 and not c.rate_known
+    c.observe(0.32, 2.2)
     assert c.rate == pytest.approx(20.0)
-    # a window that spans long enough replaces it (a different speed after the reset)
-    for i in range(1, 16):
-        c.observe(0.21 + i * 0.02, 0.205 + 10.0 * i * 0.02)
-    assert c.rate == pytest.approx(10.0, rel=0.05)
+    assert c.device_at(0.35) == pytest.approx(2.8)
+
+
+def test_a_stall_is_not_a_reset() -> None:
+    c = DeviceClock()
+    for i in range(5):
+        c.observe(i * 0.02, 10.0 + 20.0 * i * 0.02)
+    c.observe(0.2, 12.0)  # the emulator fell 2 s behind its line: slower, not restarted
+    assert c.samples == 6 and c.rate_known
 
 
 class _FakeTime:
