@@ -51,6 +51,7 @@ class Arena:
             [Arena(c[None, :]) for c in self.circles]
         self._polygon_arenas = [self] if single and self.polygons else \
             [Arena(polygons=[p]) for p in self.polygons]
+        self._fields: dict[tuple, DistanceField] = {}
         self._discs = [(p.mean(axis=0), float(np.hypot(*(p - p.mean(axis=0)).T).max()))
                        for p in self.polygons]
 
@@ -160,6 +161,14 @@ class Arena:
                 ok[near] &= walls.footprint_distance(poses[near]) > margin[near]
         return ok
 
+    def field(self, area: tuple[float, ...], cell: float = 2.5) -> DistanceField:
+        """The centre distance (``centre_distance``) on a grid over ``area`` grown by the
+        footprint's reach, for ``DistanceField.classify``; kept per area and cell."""
+        key = (tuple(area), cell)
+        if key not in self._fields:
+            self._fields[key] = DistanceField(self, area, cell)
+        return self._fields[key]
+
     def disk_connected(self, a: np.ndarray, b: np.ndarray, area: tuple[float, ...],
                        cell: float = 5.0) -> bool:
         """False only when no path of the footprint's inscribed disk joins the centres
@@ -180,6 +189,99 @@ class Arena:
             return int(labels[i, j])
         la, lb = lab(a), lab(b)
         return la == 0 or lb == 0 or la == lb  # a centre off the grid's free cells: unknown
+
+
+class DistanceField:
+    """``Arena.centre_distance`` sampled on a grid, to decide most poses of ``clear``
+    without its exact test. The centre distance D is 1-Lipschitz (a distance to a set,
+    and a wall's), so at a pose within half a grid diagonal q of a grid point,
+    D >= D_grid - q and D <= D_grid + q. Every footprint point lies within R_CIRC of the
+    centre, so the footprint keeps at least D - R_CIRC from every obstacle and wall:
+    D_grid - q - R_CIRC > margin means clear. The footprint contains the disk of radius
+    R_INSCRIBED about its centre, so it comes within max(0, D - R_INSCRIBED) of the
+    nearest obstacle (or D - R_INSCRIBED of the wall): D_grid + q - R_INSCRIBED <=
+    margin (margin >= 0) means not clear. The poses between get the same two tests with
+    the exact footprint distance at the nearest point of a finer (x, y, heading) grid
+    (``_footprint``); only the rest, and poses off the grid in an arena without bounds,
+    need ``clear``'s exact test. The answers are exactly ``clear``'s."""
+
+    MAX_POINTS = 4_000_000
+    HEADING_CELL = 4.0  # mm
+    HEADING_BIN = 4.0  # degrees
+    MAX_CELLS3 = 20_000_000  # float32: 80 MB at most
+
+    def __init__(self, arena: Arena, area: tuple[float, ...], cell: float):
+        pad = R_CIRC + 50.0
+        x0, y0, x1, y1 = area[0] - pad, area[1] - pad, area[2] + pad, area[3] + pad
+        cell = max(cell, math.sqrt((x1 - x0) * (y1 - y0) / self.MAX_POINTS))
+        self.x0, self.y0, self.cell = x0, y0, cell
+        self.nx = int(math.ceil((x1 - x0) / cell)) + 1
+        self.ny = int(math.ceil((y1 - y0) / cell)) + 1
+        gx, gy = np.meshgrid(x0 + cell * np.arange(self.nx), y0 + cell * np.arange(self.ny),
+                             indexing="ij")
+        d = np.empty(gx.size)
+        pts = np.stack([gx.ravel(), gy.ravel()], axis=1)
+        for lo in range(0, len(pts), 200_000):
+            d[lo:lo + 200_000] = arena.centre_distance(pts[lo:lo + 200_000])
+        self.slack = cell * math.sqrt(0.5)
+        self.d = d.reshape(self.nx, self.ny)
+        self.arena = arena
+        # off the grid is beyond a wall by more than the pad when the grid covers the
+        # bounds: the centre's wall distance (at least the footprint's corners') < 0
+        b = arena.bounds
+        self.off_is_bad = b is not None and area[0] <= b[0] and area[1] <= b[1] \
+            and area[2] >= b[2] and area[3] >= b[3]
+        self.nt = int(round(360.0 / self.HEADING_BIN))
+        self.cell3 = max(self.HEADING_CELL,
+                         math.sqrt((x1 - x0) * (y1 - y0) * self.nt / self.MAX_CELLS3))
+        self.ny3 = int(math.ceil((y1 - y0) / self.cell3)) + 2
+        self.nt = int(round(360.0 / self.HEADING_BIN))
+        self.slack3 = self.cell3 * math.sqrt(0.5) + R_CIRC * math.radians(self.HEADING_BIN / 2)
+        nx3 = int(math.ceil((x1 - x0) / self.cell3)) + 2
+        self._f3 = np.full(nx3 * self.ny3 * self.nt, np.nan, dtype=np.float32)
+
+    def classify(self, poses: np.ndarray, margin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(surely clear, surely not clear) per pose, for ``Arena.clear(poses, margin)``."""
+        ix = np.rint((poses[:, 0] - self.x0) / self.cell).astype(np.int64)
+        iy = np.rint((poses[:, 1] - self.y0) / self.cell).astype(np.int64)
+        on = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
+        d = np.where(on, self.d[np.clip(ix, 0, self.nx - 1), np.clip(iy, 0, self.ny - 1)],
+                     np.nan)
+        with np.errstate(invalid="ignore"):
+            ok = on & (d - self.slack - R_CIRC > margin)
+            bad = on & (d + self.slack - R_INSCRIBED <= margin)
+        if self.off_is_bad:
+            bad |= ~on
+        rest = np.flatnonzero(on & ~ok & ~bad)
+        if len(rest) and self._f3 is not None:
+            f = self._footprint(poses[rest])
+            ok[rest] = f - self.slack3 > margin[rest]
+            bad[rest] = f + self.slack3 <= margin[rest]
+        return ok, bad
+
+    def _footprint(self, poses: np.ndarray) -> np.ndarray:
+        """The footprint distance at the nearest point of a (x, y, heading) grid (cell
+        HEADING_CELL mm, HEADING_BIN degrees), computed exactly the first time it is
+        asked for. A footprint point moves at most |Δxy| + R_CIRC·|Δθ| between a pose and
+        its grid point, so the pose's footprint distance is within ``slack3`` of it."""
+        ix = np.rint((poses[:, 0] - self.x0) / self.cell3).astype(np.int64)
+        iy = np.rint((poses[:, 1] - self.y0) / self.cell3).astype(np.int64)
+        it = np.rint(poses[:, 2] / self.HEADING_BIN).astype(np.int64) % self.nt
+        key = (ix * self.ny3 + iy) * self.nt + it
+        out = self._f3[key].astype(float)
+        new = np.flatnonzero(np.isnan(out))
+        if len(new):
+            uk, inv = np.unique(key[new], return_inverse=True)
+            rest, t = np.divmod(uk, self.nt)
+            gx, gy = np.divmod(rest, self.ny3)
+            grid = np.stack([self.x0 + gx * self.cell3, self.y0 + gy * self.cell3,
+                             t * self.HEADING_BIN], axis=1)
+            # float32 rounded down, so the stored value never exceeds the exact one
+            vals = np.nextafter(self.arena.footprint_distance(grid).astype(np.float32),
+                                np.float32(-np.inf))
+            self._f3[uk] = vals
+            out[new] = vals[inv]
+        return out
 
 
 def _to_robot(pts: np.ndarray, poses: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:

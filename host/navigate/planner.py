@@ -37,6 +37,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from host.errors import ManducaError, UsageError
 from host.navigate.arena import R_CIRC, Arena
+from host.navigate.bounds import Progress
 from host.navigate.poses import compose, error, wrap
 from host.navigate.primitives import Library, Move, Primitive, Step, describe_cost, margin, sigma
 
@@ -239,8 +240,17 @@ class Lattice:
                 m = self.moves_of(s)
                 rates.append(np.stack([np.hypot(m.ends[:, 0], m.ends[:, 1]) / m.costs,
                                        np.abs(wrap(m.ends[:, 2])) / m.costs], axis=1))
-            lib.cache[key] = rate_facets(np.concatenate(rates))
-        self.facets = lib.cache[key]
+            facets = rate_facets(np.concatenate(rates))
+            lib.cache[key] = facets, self._progress(facets)
+        self.facets, self.progress = lib.cache[key]
+        self.field = None if arena.empty else arena.field(area)
+
+    def _progress(self, facets: np.ndarray) -> Progress:
+        """The progress bound of ``host.navigate.bounds`` for these moves."""
+        ms = [self.moves_of(s) for s in range(self.k)]
+        return Progress([m.ends for m in ms], [m.costs for m in ms],
+                        [m.next_state for m in ms], self.nbins,
+                        SNAP_CHARGE / 2 * float(facets[:, 0].max()))
 
     def moves_of(self, s: int) -> _StateMoves:
         if s not in self._moves:
@@ -291,14 +301,21 @@ class Lattice:
         a = np.abs(wrap(exact[:, 2] - cell[:, 2]))
         return SNAP_CHARGE * (np.stack([d, a], axis=1) @ self.facets.T).max(axis=1)
 
-    def h(self, poses: np.ndarray) -> np.ndarray:
-        """A lower bound on the cost to the goal (consistent: see rate_facets)."""
+    def h(self, poses: np.ndarray, keys: np.ndarray | None = None) -> np.ndarray:
+        """A lower bound on the cost to the goal from ``poses``: the facets' (rate_facets)
+        and, for lattice nodes (their ``keys``), the larger of it and the progress bound
+        (host.navigate.bounds). Both are consistent, so is their maximum."""
         poses = np.atleast_2d(poses)
         d = np.hypot(poses[:, 0] - self.goal[0], poses[:, 1] - self.goal[1])
         a = np.abs(wrap(poses[:, 2] - self.goal[2]))
         tol_mm, tol_deg = self.st.tolerance
         need = np.stack([np.maximum(0.0, d - tol_mm), np.maximum(0.0, a - tol_deg)], axis=1)
-        return (need @ self.facets.T).max(axis=1)
+        out = (need @ self.facets.T).max(axis=1)
+        if keys is None:
+            return out
+        rest, states = np.divmod(np.asarray(keys, dtype=np.int64), self.k)
+        bins = rest % self.nbins
+        return np.maximum(out, self.progress.h(poses, bins, states, self.goal, tol_mm))
 
     def reaches(self, poses: np.ndarray) -> np.ndarray:
         poses = np.atleast_2d(poses)
@@ -315,8 +332,15 @@ class Lattice:
         m = self.moves_of(s)
         first_bad = np.full(len(m.fams), 1 << 30)
         if not self.arena.empty:
-            ok = self.arena.clear(compose(pose, m.samples), m.margins)
-            np.minimum.at(first_bad, m.fam_of_sample[~ok], m.tags[~ok])
+            # the grid decides most samples (exactly as Arena.clear would); the rest, up
+            # to each family's first certain collision, get the exact test
+            world = compose(pose, m.samples)
+            ok, bad = self.field.classify(world, m.margins)
+            np.minimum.at(first_bad, m.fam_of_sample[bad], m.tags[bad])
+            todo = np.flatnonzero(~ok & ~bad & (m.tags < first_bad[m.fam_of_sample]))
+            if len(todo):
+                hit = todo[~self.arena.clear(world[todo], m.margins[todo])]
+                np.minimum.at(first_bad, m.fam_of_sample[hit], m.tags[hit])
         rows = np.flatnonzero(m.ks < first_bad[m.fam_of_move])
         ends = compose(pose, m.ends[rows])
         keys = np.where(self.reaches(ends), GOAL, self.keys(ends, m.next_state[rows]))
@@ -434,7 +458,7 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int) -> Plan:
         better = np.where(is_goal, g2 < goal_g, ~closed.get(node) & (g2 < best.get(node)))
         if not better.any():
             continue
-        h2 = lat.h(cells[better])
+        h2 = lat.h(cells[better], np.where(is_goal[better], 0, keys[better]))
         h2[is_goal[better]] = 0.0
         for r, k, gg, hh in zip(rows[better].tolist(), keys[better].tolist(),
                                 g2[better].tolist(), h2.tolist(), strict=True):
