@@ -146,12 +146,15 @@ def _plan_only(args: argparse.Namespace, lib: Any, arena: Any, goal: Any, st: An
     import numpy as np
 
     from host.navigate import plan
+    from host.navigate.planner import PROGRESS_EVERY
     from host.states import check_state
 
     s0 = lib.states[0] if args.start_state is None else check_state(
         args.start_state.strip(), lib.mechanisms, lib.behaviours)
     t0 = time.monotonic()
-    pl = plan(lib, arena, np.zeros(3), lib.states.index(s0), goal, st)
+    pl = plan(lib, arena, np.zeros(3), lib.states.index(s0), goal, st, _progress(lib, t0))
+    if sys.stderr.isatty() and pl.expanded >= PROGRESS_EVERY:
+        print(file=sys.stderr)
     wall = time.monotonic() - t0
     print_plan(pl, wall)
     out = pl.to_json()
@@ -162,6 +165,18 @@ def _plan_only(args: argparse.Namespace, lib: Any, arena: Any, goal: Any, st: An
 
         plots.plot_navigation(arena, [pl.to_json()], [], args.plot, pl.goal, st.tolerance)
     return 0
+
+
+def _progress(lib: Any, t0: float) -> Any:
+    """Report a long search on stderr: nodes expanded and the cost bound reached."""
+    from host.navigate.primitives import describe_cost
+
+    def report(nodes: int, bound: float) -> None:
+        end = "\r" if sys.stderr.isatty() else "\n"
+        print(f"planning: {nodes:,} nodes in {time.monotonic() - t0:.0f} s, the plan costs "
+              f"at least {describe_cost(lib.unit, bound)}", end=end, file=sys.stderr,
+              flush=True)
+    return report
 
 
 def print_plan(pl: Any, wall: float | None = None) -> None:

@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -48,6 +49,7 @@ DEFAULT_MAX_NODES = 200_000
 DEFAULT_CLEARANCE = 5.0
 PAD_MM = 400.0
 SNAP_CHARGE = 3.0  # a snap costs this many times what moving as far would at the top rate
+PROGRESS_EVERY = 2_000
 SAMPLE_MM = 4.0  # a footprint point moves at most this between two checked poses
 
 
@@ -377,8 +379,11 @@ def rate_facets(rates: np.ndarray) -> np.ndarray:
 
 
 def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
-         st: Settings | None = None) -> Plan:
-    """The cheapest plan of the lattice from ``start`` (in ``start_state``) to ``goal``."""
+         st: Settings | None = None, progress: Callable[[int, float], None] | None = None
+         ) -> Plan:
+    """The cheapest plan of the lattice from ``start`` (in ``start_state``) to ``goal``.
+    ``progress(nodes expanded, lower bound on the plan's cost)`` is called every
+    PROGRESS_EVERY expansions."""
     st = st or Settings()
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
     _check_poses(arena, start, goal)
@@ -387,7 +392,7 @@ def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
     if lat.reaches(start)[0]:
         return Plan(start, start_state, goal, [], 0.0, lib.unit, 0, list(lib.states))
     _check_capable(lib, arena, start, goal, st, area)
-    return _astar(lat, start, start_state)
+    return _astar(lat, start, start_state, progress)
 
 
 def search_area(arena: Arena, start: np.ndarray, goal: np.ndarray
@@ -426,7 +431,8 @@ def _check_capable(lib: Library, arena: Arena, start: np.ndarray, goal: np.ndarr
                           "move the obstacles, or the goal")
 
 
-def _astar(lat: Lattice, start: np.ndarray, start_state: int) -> Plan:
+def _astar(lat: Lattice, start: np.ndarray, start_state: int,
+           progress: Callable[[int, float], None] | None = None) -> Plan:
     size = lat.nx * lat.ny * lat.nbins * lat.k
     best = _Table(size, math.inf)
     closed = _Table(size, False)
@@ -437,13 +443,15 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int) -> Plan:
     heap: list[tuple[float, float, int]] = [(float(lat.h(start)[0]), 0.0, root)]
     expanded = 0
     while heap:
-        _, neg_g, key = heapq.heappop(heap)
+        f, neg_g, key = heapq.heappop(heap)
         if key == GOAL:
             return _build(lat, start, start_state, parent, -neg_g, expanded, root)
         if closed[key]:
             continue
         closed[key] = True
         expanded += 1
+        if progress is not None and expanded % PROGRESS_EVERY == 0:
+            progress(expanded, f)  # f never decreases (h is consistent): a lower bound
         if expanded > lat.st.max_nodes:
             raise Unreachable(f"the search stopped after {lat.st.max_nodes:,} lattice nodes "
                               "without reaching the goal", "raise --max-nodes, relax "

@@ -60,6 +60,10 @@ def pmfc(lib, start: np.ndarray, goal: np.ndarray) -> tuple[float, np.ndarray, l
 
 
 BENCH_NODES = 20_000  # the bound of the 1 m arena's search here (the CLI's is 200,000)
+# the planner before issue #29 (LP facet heuristic, exact footprint test on every sample),
+# measured on this machine with the same bound; too slow to measure again in every run
+BEFORE = {"open floor": "13,431 nodes, 5.9 s wall (0.44 ms per node)",
+          "1 m x 1 m arena": "not solved in 20,000 nodes: 246 s wall (7-9 ms per node)"}
 
 
 def _plan_figures() -> list[Figure]:
@@ -85,8 +89,10 @@ def _plan_figures() -> list[Figure]:
         except Unreachable as e:
             figs.append((f"plan, {label}", f"{time.perf_counter() - t0:.1f} s wall: "
                          f"{e.reason}", pm if a is arena else "-"))
+            figs.append(_before(label, time.perf_counter() - t0, BENCH_NODES))
             continue
         wall = time.perf_counter() - t0
+        figs.append(_before(label, wall, p.expanded))
         d, ang = error(p.predicted_final, goal)
         c2, e2, _ = pmfc(lib, start, goal)
         d2, a2 = error(e2, goal)
@@ -97,6 +103,12 @@ def _plan_figures() -> list[Figure]:
                      f"{d:.1f} mm / {ang:.1f} deg off", other))
     figs.append(("the footprint's reach", f"{R_CIRC:.1f} mm from its centre", "135 x 60 mm"))
     return figs
+
+
+def _before(label: str, wall: float, nodes: int) -> Figure:
+    before = next(v for k, v in BEFORE.items() if label.startswith(k))
+    return (f"  planning speed, {label.split(',')[0]}",
+            f"{1000 * wall / max(nodes, 1):.2f} ms per node", f"before #29: {before}")
 
 
 def _emulator_figures(goal=(150.0, 0.0, 0.0)) -> list[Figure]:

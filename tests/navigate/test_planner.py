@@ -169,3 +169,47 @@ def test_the_straight_translation_is_one_segment_of_the_translation_gait():
     assert p.states()[:2] == ["10", "11"] and p.segments[0].move.cycles == 9
     assert p.cost == 28 and p.unit == "transitions"
     assert p.predicted_final == pytest.approx([161, -19, 0], abs=1e-9)
+
+
+@settings(max_examples=20, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), obstacles=circles, goal=goals, picks=st.integers(0, 2**32))
+def test_the_heuristic_is_consistent_on_every_move(seed, obstacles, goal, picks):
+    """h(u) <= c(u, v) + h(v) on every move from random lattice nodes (and h(u) <= c on
+    the moves that reach the goal): what the progress bound's proof claims, and what
+    makes A* with a closed set return a cheapest path."""
+    lib = build_library(random_rewards(seed=seed, with_durations=seed % 2 == 0), top=1)
+    arena = _circles(obstacles)
+    lat = _lattice(lib, arena, np.zeros(3), goal, SMALL)
+    rng = np.random.default_rng(picks)
+    size = lat.nx * lat.ny * lat.nbins * lat.k
+    for key in rng.integers(0, size, 40).tolist():
+        pose, s = lat.pose(key)
+        if not arena.clear(pose, 0.0)[0]:
+            continue
+        _, costs, keys, cells = lat.expand(pose, s)
+        node = keys != GOAL
+        for h in (lat.h, lambda p, k: lat.progress.h(p, (k // lat.k) % lat.nbins, k % lat.k,
+                                                      lat.goal, SMALL.tolerance[0])):
+            hu = float(h(np.atleast_2d(pose), np.array([key]))[0])
+            hv = np.zeros(len(keys))
+            if node.any():
+                hv[node] = h(cells[node], keys[node])
+            assert np.all(hu <= costs + hv + 1e-9), (hu, (costs + hv).min())
+
+
+@settings(max_examples=30, suppress_health_check=[HealthCheck.too_slow])
+@given(obstacles=circles, picks=st.integers(0, 2**32), bounded=st.booleans())
+def test_the_distance_field_decides_as_the_exact_test(obstacles, picks, bounded):
+    arena = _circles(obstacles) if bounded else arena_from_dict(
+        {"obstacles": [{"circle": {"x": x, "y": y, "r": r}} for x, y, r in obstacles]})
+    if arena.empty:
+        return
+    field = arena.field(BOUNDS)
+    rng = np.random.default_rng(picks)
+    poses = np.stack([rng.uniform(-400, 480, 400), rng.uniform(-400, 480, 400),
+                      rng.uniform(-180, 180, 400)], axis=1)
+    margins = rng.uniform(0, 40, 400)
+    ok, bad = field.classify(poses, margins)
+    exact = arena.clear(poses, margins)
+    assert not (ok & bad).any()
+    assert exact[ok].all() and not exact[bad].any()
