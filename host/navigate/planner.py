@@ -317,7 +317,7 @@ class Lattice:
             return out
         rest, states = np.divmod(np.asarray(keys, dtype=np.int64), self.k)
         bins = rest % self.nbins
-        return np.maximum(out, self.progress.h(poses, bins, states, self.goal, tol_mm))
+        return np.maximum(out, self.progress.h(poses, bins, states, self.goal, self.st.tolerance))
 
     def reaches(self, poses: np.ndarray) -> np.ndarray:
         poses = np.atleast_2d(poses)
@@ -468,6 +468,9 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int,
             continue
         h2 = lat.h(cells[better], np.where(is_goal[better], 0, keys[better]))
         h2[is_goal[better]] = 0.0
+        if not np.isfinite(h2).all():  # no sequence of moves turns it to the goal heading
+            keep = np.isfinite(h2)
+            h2, better = h2[keep], np.flatnonzero(better)[keep]
         for r, k, gg, hh in zip(rows[better].tolist(), keys[better].tolist(),
                                 g2[better].tolist(), h2.tolist(), strict=True):
             if k == GOAL:

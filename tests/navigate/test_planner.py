@@ -189,7 +189,7 @@ def test_the_heuristic_is_consistent_on_every_move(seed, obstacles, goal, picks)
         _, costs, keys, cells = lat.expand(pose, s)
         node = keys != GOAL
         for h in (lat.h, lambda p, k: lat.progress.h(p, (k // lat.k) % lat.nbins, k % lat.k,
-                                                      lat.goal, SMALL.tolerance[0])):
+                                                      lat.goal, SMALL.tolerance)):
             hu = float(h(np.atleast_2d(pose), np.array([key]))[0])
             hv = np.zeros(len(keys))
             if node.any():
