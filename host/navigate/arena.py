@@ -191,6 +191,9 @@ class Arena:
         return la == 0 or lb == 0 or la == lb  # a centre off the grid's free cells: unknown
 
 
+FLOAT32_SLACK = 1e-6  # float32 keeps a distance to within 1e-6 of it (and 1e-6 mm)
+
+
 class DistanceField:
     """``Arena.centre_distance`` sampled on a grid, to decide most poses of ``clear``
     without its exact test. The centre distance D is 1-Lipschitz (a distance to a set,
@@ -241,33 +244,42 @@ class DistanceField:
         self._f3 = np.full(nx3 * self.ny3 * self.nt, np.nan, dtype=np.float32)
 
     def classify(self, poses: np.ndarray, margin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(surely clear, surely not clear) per pose, for ``Arena.clear(poses, margin)``."""
-        ix = np.rint((poses[:, 0] - self.x0) / self.cell).astype(np.int64)
-        iy = np.rint((poses[:, 1] - self.y0) / self.cell).astype(np.int64)
+        """(surely clear, surely not clear) per pose, for ``Arena.clear(poses, margin)``.
+        The slack is each pose's own distance to its grid point (at most ``slack``)."""
+        fx, fy = (poses[:, 0] - self.x0) / self.cell, (poses[:, 1] - self.y0) / self.cell
+        ix, iy = np.rint(fx), np.rint(fy)
+        q = self.cell * np.hypot(fx - ix, fy - iy)
+        ix, iy = ix.astype(np.int64), iy.astype(np.int64)
         on = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
         d = np.where(on, self.d[np.clip(ix, 0, self.nx - 1), np.clip(iy, 0, self.ny - 1)],
                      np.nan)
         with np.errstate(invalid="ignore"):
-            ok = on & (d - self.slack - R_CIRC > margin)
-            bad = on & (d + self.slack - R_INSCRIBED <= margin)
+            ok = on & (d - q - R_CIRC > margin)
+            bad = on & (d + q - R_INSCRIBED <= margin)
         if self.off_is_bad:
             bad |= ~on
         rest = np.flatnonzero(on & ~ok & ~bad)
         if len(rest) and self._f3 is not None:
-            f = self._footprint(poses[rest])
-            ok[rest] = f - self.slack3 > margin[rest]
-            bad[rest] = f + self.slack3 <= margin[rest]
+            f, q3 = self._footprint(poses[rest])
+            q3 += FLOAT32_SLACK * (1.0 + np.abs(f))
+            ok[rest] = f - q3 > margin[rest]
+            bad[rest] = f + q3 <= margin[rest]
         return ok, bad
 
-    def _footprint(self, poses: np.ndarray) -> np.ndarray:
+    def _footprint(self, poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The footprint distance at the nearest point of a (x, y, heading) grid (cell
         HEADING_CELL mm, HEADING_BIN degrees), computed exactly the first time it is
-        asked for. A footprint point moves at most |Δxy| + R_CIRC·|Δθ| between a pose and
-        its grid point, so the pose's footprint distance is within ``slack3`` of it."""
-        ix = np.rint((poses[:, 0] - self.x0) / self.cell3).astype(np.int64)
-        iy = np.rint((poses[:, 1] - self.y0) / self.cell3).astype(np.int64)
-        it = np.rint(poses[:, 2] / self.HEADING_BIN).astype(np.int64) % self.nt
-        key = (ix * self.ny3 + iy) * self.nt + it
+        asked for, and each pose's slack: a footprint point moves at most
+        |Δxy| + R_CIRC·|Δθ| between a pose and its grid point, so the pose's footprint
+        distance is within that of the grid's (stored as float32: within
+        FLOAT32_SLACK·(1 + |d|) more)."""
+        fx, fy = (poses[:, 0] - self.x0) / self.cell3, (poses[:, 1] - self.y0) / self.cell3
+        ft = poses[:, 2] / self.HEADING_BIN
+        ix, iy, it = np.rint(fx), np.rint(fy), np.rint(ft)
+        q = self.cell3 * np.hypot(fx - ix, fy - iy) \
+            + R_CIRC * np.radians(self.HEADING_BIN * np.abs(ft - it))
+        ix, iy = ix.astype(np.int64), iy.astype(np.int64)
+        key = (ix * self.ny3 + iy) * self.nt + it.astype(np.int64) % self.nt
         out = self._f3[key].astype(float)
         new = np.flatnonzero(np.isnan(out))
         if len(new):
@@ -276,12 +288,10 @@ class DistanceField:
             gx, gy = np.divmod(rest, self.ny3)
             grid = np.stack([self.x0 + gx * self.cell3, self.y0 + gy * self.cell3,
                              t * self.HEADING_BIN], axis=1)
-            # float32 rounded down, so the stored value never exceeds the exact one
-            vals = np.nextafter(self.arena.footprint_distance(grid).astype(np.float32),
-                                np.float32(-np.inf))
+            vals = self.arena.footprint_distance(grid).astype(np.float32)
             self._f3[uk] = vals
             out[new] = vals[inv]
-        return out
+        return out, q
 
 
 def _to_robot(pts: np.ndarray, poses: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
