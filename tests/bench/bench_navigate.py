@@ -59,9 +59,10 @@ def pmfc(lib, start: np.ndarray, goal: np.ndarray) -> tuple[float, np.ndarray, l
     return k_rot * r.cost + k_fwd * fwd.cost, track[-1], [start, p, *track]
 
 
-BENCH_NODES = 20_000  # the bound of the 1 m arena's search here (the CLI's is 200,000)
+BENCH_NODES = 150_000  # the bound of the 1 m arena's search here (the CLI's is 200,000)
 # the planner before issue #29 (LP facet heuristic, exact footprint test on every sample),
-# measured on this machine with the same bound; too slow to measure again in every run
+# measured on this machine (the arena with a bound of 20,000 nodes); too slow to measure
+# again in every run
 BEFORE = {"open floor": "13,431 nodes, 5.9 s wall (0.44 ms per node)",
           "1 m x 1 m arena": "not solved in 20,000 nodes: 246 s wall (7-9 ms per node)"}
 
