@@ -15,8 +15,16 @@ transitions (a file without durations).
 The heuristic is the larger of the remaining distance and turn (less the tolerance) over
 the fastest rate any move achieves, where a move's rate counts the snap to a cell's centre
 (at most half a cell's diagonal, half a heading bin) as motion: then h(u) <= c(u, v) + h(v)
-on every move, h is consistent, and A* returns a cheapest path of the lattice
-(tests/navigate/test_planner.py checks it against a brute-force search).
+on every move, h is consistent. The planner takes the larger of that bound and the
+progress bound of ``host.navigate.bounds`` (progress along a direction with potentials
+on the behaviour state and the relative heading, and the least cost to turn to the
+goal's heading), consistent too; so is their maximum, and A* returns a cheapest path of
+the lattice (tests/navigate/test_planner.py checks it against a brute-force search and
+checks h(u) <= c(u, v) + h(v) on random moves).
+
+The footprint check along a move first asks ``Arena.field``'s distance grids, which
+decide most samples with the same answer as ``Arena.clear``; only the others get the
+exact test.
 
 The search is bounded: by the search area (the arena's bounds, else the box around start
 and goal grown by ``PAD_MM``) and by ``max_nodes`` expansions. An unreachable goal is an

@@ -93,7 +93,6 @@ def _plan_figures() -> list[Figure]:
             figs.append(_before(label, time.perf_counter() - t0, BENCH_NODES))
             continue
         wall = time.perf_counter() - t0
-        figs.append(_before(label, wall, p.expanded))
         d, ang = error(p.predicted_final, goal)
         c2, e2, _ = pmfc(lib, start, goal)
         d2, a2 = error(e2, goal)
@@ -102,6 +101,7 @@ def _plan_figures() -> list[Figure]:
         figs.append((f"plan, {label}", f"{wall:.1f} s wall, {p.expanded:,} nodes, "
                      f"{p.cost:.0f} transitions, {len(p.segments)} segments, predicted "
                      f"{d:.1f} mm / {ang:.1f} deg off", other))
+        figs.append(_before(label, wall, p.expanded))
     figs.append(("the footprint's reach", f"{R_CIRC:.1f} mm from its centre", "135 x 60 mm"))
     return figs
 
@@ -109,7 +109,8 @@ def _plan_figures() -> list[Figure]:
 def _before(label: str, wall: float, nodes: int) -> Figure:
     before = next(v for k, v in BEFORE.items() if label.startswith(k))
     return (f"  planning speed, {label.split(',')[0]}",
-            f"{1000 * wall / max(nodes, 1):.2f} ms per node", f"before #29: {before}")
+            f"{1000 * wall / max(nodes, 1):.2f} ms per node (setup included)",
+            f"before #29: {before}")
 
 
 def _emulator_figures(goal=(150.0, 0.0, 0.0)) -> list[Figure]:

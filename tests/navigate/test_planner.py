@@ -80,6 +80,27 @@ def test_cost_equals_an_exhaustive_search_of_the_lattice(seed, obstacles, goal):
     assert p.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
 
 
+@settings(max_examples=12, suppress_health_check=[HealthCheck.too_slow])
+@given(obstacles=circles, goal=goals, s0=st.integers(0, 3))
+def test_the_i_shape_plan_costs_what_an_exhaustive_search_finds(obstacles, goal, s0):
+    """The paper's I-shape is where the progress bound is strongest (it translates along
+    its own axis only, and its switches add a stride): still the cheapest plan."""
+    lib = build_library(paper_rewards("i-shape"), top=2)
+    arena = _circles(obstacles)
+    start = np.zeros(3)
+    s = Settings(tolerance=(25.0, 20.0), lattice=(40.0, 30.0), cycles=(1, 2, 3),
+                 max_nodes=1_000_000, clearance=2.0)
+    if not arena.clear(start, 0.0)[0] or not arena.clear(np.asarray(goal), 0.0)[0]:
+        return
+    exhaustive = brute_force(_lattice(lib, arena, start, goal, s), start, s0)
+    try:
+        p = plan(lib, arena, start, s0, goal, s)
+    except Unreachable as e:
+        assert exhaustive == math.inf, f"A* said {e.reason}, the lattice has {exhaustive}"
+        return
+    assert p.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
+
+
 @settings(max_examples=15, suppress_health_check=[HealthCheck.too_slow])
 @given(obstacles=circles, goal=goals)
 def test_the_plan_never_touches_an_obstacle(obstacles, goal):
