@@ -243,7 +243,7 @@ class Lattice:
         # the moves depend on the library and the settings only: kept for the replans
         self._moves: dict[int, _StateMoves] = lib.cache.setdefault(
             ("moves", st.cycles, st.k_sigma, st.clearance), {})
-        key = ("facets", st.cycles, st.k_sigma, st.clearance)
+        key = ("facets", st.cycles, st.k_sigma, st.clearance, self.nbins)
         if key not in lib.cache:
             rates = []
             for s in range(self.k):

@@ -4,6 +4,7 @@ same lattice), never through an obstacle, unreachable goals reported with their 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -234,3 +235,11 @@ def test_the_distance_field_decides_as_the_exact_test(obstacles, picks, bounded)
     exact = arena.clear(poses, margins)
     assert not (ok & bad).any()
     assert exact[ok].all() and not exact[bad].any()
+
+
+def test_a_library_planned_on_two_lattices_keeps_a_bound_per_heading_bin():
+    lib = build_library(paper_rewards("i-shape"), top=1)
+    goal = (100.0, 50.0, 90.0)
+    coarse = _lattice(lib, Arena(), np.zeros(3), goal, SMALL)
+    finer = _lattice(lib, Arena(), np.zeros(3), goal, replace(SMALL, lattice=(40.0, 30.0)))
+    assert (coarse.progress.nbins, finer.progress.nbins) == (8, 12)
