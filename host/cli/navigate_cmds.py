@@ -34,7 +34,9 @@ runners-up, from every starting state), switches between gaits included. It is o
 on the (x, y, heading, state) lattice (--lattice) and keeps the 135 x 60 mm footprint
 --clearance mm plus --replan-sigma sigmas of the predicted uncertainty from every
 obstacle. On the device it replans from the measured pose after every segment, and at
-once when a cycle ends more than --replan-sigma sigmas from the prediction."""
+once when a cycle ends more than --replan-sigma sigmas from the prediction. A long search
+reports on stderr, every 2,000 nodes, how many it expanded and the least lattice cost
+(the moves' cost plus the lattice's snap charges) a plan can still have."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -168,14 +170,15 @@ def _plan_only(args: argparse.Namespace, lib: Any, arena: Any, goal: Any, st: An
 
 
 def _progress(lib: Any, t0: float) -> Any:
-    """Report a long search on stderr: nodes expanded and the cost bound reached."""
+    """Report a long search on stderr: nodes expanded and the bound reached on the
+    lattice cost (what A* minimises: the moves' cost plus their snap charges)."""
     from host.navigate.primitives import describe_cost
 
     def report(nodes: int, bound: float) -> None:
         end = "\r" if sys.stderr.isatty() else "\n"
-        print(f"planning: {nodes:,} nodes in {time.monotonic() - t0:.0f} s, the plan costs "
-              f"at least {describe_cost(lib.unit, bound)}", end=end, file=sys.stderr,
-              flush=True)
+        print(f"planning: {nodes:,} nodes in {time.monotonic() - t0:.0f} s, lattice cost "
+              f">= {describe_cost(lib.unit, bound)} (moves and snap charges)", end=end,
+              file=sys.stderr, flush=True)
     return report
 
 

@@ -390,7 +390,7 @@ def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
          st: Settings | None = None, progress: Callable[[int, float], None] | None = None
          ) -> Plan:
     """The cheapest plan of the lattice from ``start`` (in ``start_state``) to ``goal``.
-    ``progress(nodes expanded, lower bound on the plan's cost)`` is called every
+    ``progress(nodes expanded, lower bound on the plan's lattice_cost)`` is called every
     PROGRESS_EVERY expansions."""
     st = st or Settings()
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
