@@ -15,8 +15,16 @@ transitions (a file without durations).
 The heuristic is the larger of the remaining distance and turn (less the tolerance) over
 the fastest rate any move achieves, where a move's rate counts the snap to a cell's centre
 (at most half a cell's diagonal, half a heading bin) as motion: then h(u) <= c(u, v) + h(v)
-on every move, h is consistent, and A* returns a cheapest path of the lattice
-(tests/navigate/test_planner.py checks it against a brute-force search).
+on every move, h is consistent. The planner takes the larger of that bound and the
+progress bound of ``host.navigate.bounds`` (progress along a direction with potentials
+on the behaviour state and the relative heading, and the least cost to turn to the
+goal's heading), consistent too; so is their maximum, and A* returns a cheapest path of
+the lattice (tests/navigate/test_planner.py checks it against a brute-force search and
+checks h(u) <= c(u, v) + h(v) on random moves).
+
+The footprint check along a move first asks ``Arena.field``'s distance grids, which
+decide most samples with the same answer as ``Arena.clear``; only the others get the
+exact test.
 
 The search is bounded: by the search area (the arena's bounds, else the box around start
 and goal grown by ``PAD_MM``) and by ``max_nodes`` expansions. An unreachable goal is an
@@ -29,6 +37,7 @@ from __future__ import annotations
 
 import heapq
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,6 +46,7 @@ from scipy.spatial import ConvexHull, QhullError
 
 from host.errors import ManducaError, UsageError
 from host.navigate.arena import R_CIRC, Arena
+from host.navigate.bounds import Progress
 from host.navigate.poses import compose, error, wrap
 from host.navigate.primitives import Library, Move, Primitive, Step, describe_cost, margin, sigma
 
@@ -47,6 +57,7 @@ DEFAULT_MAX_NODES = 200_000
 DEFAULT_CLEARANCE = 5.0
 PAD_MM = 400.0
 SNAP_CHARGE = 3.0  # a snap costs this many times what moving as far would at the top rate
+PROGRESS_EVERY = 2_000
 SAMPLE_MM = 4.0  # a footprint point moves at most this between two checked poses
 
 
@@ -232,15 +243,24 @@ class Lattice:
         # the moves depend on the library and the settings only: kept for the replans
         self._moves: dict[int, _StateMoves] = lib.cache.setdefault(
             ("moves", st.cycles, st.k_sigma, st.clearance), {})
-        key = ("facets", st.cycles, st.k_sigma, st.clearance)
+        key = ("facets", st.cycles, st.k_sigma, st.clearance, self.nbins)
         if key not in lib.cache:
             rates = []
             for s in range(self.k):
                 m = self.moves_of(s)
                 rates.append(np.stack([np.hypot(m.ends[:, 0], m.ends[:, 1]) / m.costs,
                                        np.abs(wrap(m.ends[:, 2])) / m.costs], axis=1))
-            lib.cache[key] = rate_facets(np.concatenate(rates))
-        self.facets = lib.cache[key]
+            facets = rate_facets(np.concatenate(rates))
+            lib.cache[key] = facets, self._progress(facets)
+        self.facets, self.progress = lib.cache[key]
+        self.field = None if arena.empty else arena.field(area)
+
+    def _progress(self, facets: np.ndarray) -> Progress:
+        """The progress bound of ``host.navigate.bounds`` for these moves."""
+        ms = [self.moves_of(s) for s in range(self.k)]
+        return Progress([m.ends for m in ms], [m.costs for m in ms],
+                        [m.next_state for m in ms], self.nbins,
+                        SNAP_CHARGE / 2 * float(facets[:, 0].max()))
 
     def moves_of(self, s: int) -> _StateMoves:
         if s not in self._moves:
@@ -291,14 +311,21 @@ class Lattice:
         a = np.abs(wrap(exact[:, 2] - cell[:, 2]))
         return SNAP_CHARGE * (np.stack([d, a], axis=1) @ self.facets.T).max(axis=1)
 
-    def h(self, poses: np.ndarray) -> np.ndarray:
-        """A lower bound on the cost to the goal (consistent: see rate_facets)."""
+    def h(self, poses: np.ndarray, keys: np.ndarray | None = None) -> np.ndarray:
+        """A lower bound on the cost to the goal from ``poses``: the facets' (rate_facets)
+        and, for lattice nodes (their ``keys``), the larger of it and the progress bound
+        (host.navigate.bounds). Both are consistent, so is their maximum."""
         poses = np.atleast_2d(poses)
         d = np.hypot(poses[:, 0] - self.goal[0], poses[:, 1] - self.goal[1])
         a = np.abs(wrap(poses[:, 2] - self.goal[2]))
         tol_mm, tol_deg = self.st.tolerance
         need = np.stack([np.maximum(0.0, d - tol_mm), np.maximum(0.0, a - tol_deg)], axis=1)
-        return (need @ self.facets.T).max(axis=1)
+        out = (need @ self.facets.T).max(axis=1)
+        if keys is None:
+            return out
+        rest, states = np.divmod(np.asarray(keys, dtype=np.int64), self.k)
+        bins = rest % self.nbins
+        return np.maximum(out, self.progress.h(poses, bins, states, self.goal, self.st.tolerance))
 
     def reaches(self, poses: np.ndarray) -> np.ndarray:
         poses = np.atleast_2d(poses)
@@ -315,8 +342,15 @@ class Lattice:
         m = self.moves_of(s)
         first_bad = np.full(len(m.fams), 1 << 30)
         if not self.arena.empty:
-            ok = self.arena.clear(compose(pose, m.samples), m.margins)
-            np.minimum.at(first_bad, m.fam_of_sample[~ok], m.tags[~ok])
+            # the grid decides most samples (exactly as Arena.clear would); the rest, up
+            # to each family's first certain collision, get the exact test
+            world = compose(pose, m.samples)
+            ok, bad = self.field.classify(world, m.margins)
+            np.minimum.at(first_bad, m.fam_of_sample[bad], m.tags[bad])
+            todo = np.flatnonzero(~ok & ~bad & (m.tags < first_bad[m.fam_of_sample]))
+            if len(todo):
+                hit = todo[~self.arena.clear(world[todo], m.margins[todo])]
+                np.minimum.at(first_bad, m.fam_of_sample[hit], m.tags[hit])
         rows = np.flatnonzero(m.ks < first_bad[m.fam_of_move])
         ends = compose(pose, m.ends[rows])
         keys = np.where(self.reaches(ends), GOAL, self.keys(ends, m.next_state[rows]))
@@ -353,8 +387,11 @@ def rate_facets(rates: np.ndarray) -> np.ndarray:
 
 
 def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
-         st: Settings | None = None) -> Plan:
-    """The cheapest plan of the lattice from ``start`` (in ``start_state``) to ``goal``."""
+         st: Settings | None = None, progress: Callable[[int, float], None] | None = None
+         ) -> Plan:
+    """The cheapest plan of the lattice from ``start`` (in ``start_state``) to ``goal``.
+    ``progress(nodes expanded, lower bound on the plan's lattice_cost)`` is called every
+    PROGRESS_EVERY expansions."""
     st = st or Settings()
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
     _check_poses(arena, start, goal)
@@ -363,7 +400,7 @@ def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
     if lat.reaches(start)[0]:
         return Plan(start, start_state, goal, [], 0.0, lib.unit, 0, list(lib.states))
     _check_capable(lib, arena, start, goal, st, area)
-    return _astar(lat, start, start_state)
+    return _astar(lat, start, start_state, progress)
 
 
 def search_area(arena: Arena, start: np.ndarray, goal: np.ndarray
@@ -402,7 +439,8 @@ def _check_capable(lib: Library, arena: Arena, start: np.ndarray, goal: np.ndarr
                           "move the obstacles, or the goal")
 
 
-def _astar(lat: Lattice, start: np.ndarray, start_state: int) -> Plan:
+def _astar(lat: Lattice, start: np.ndarray, start_state: int,
+           progress: Callable[[int, float], None] | None = None) -> Plan:
     size = lat.nx * lat.ny * lat.nbins * lat.k
     best = _Table(size, math.inf)
     closed = _Table(size, False)
@@ -413,13 +451,15 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int) -> Plan:
     heap: list[tuple[float, float, int]] = [(float(lat.h(start)[0]), 0.0, root)]
     expanded = 0
     while heap:
-        _, neg_g, key = heapq.heappop(heap)
+        f, neg_g, key = heapq.heappop(heap)
         if key == GOAL:
             return _build(lat, start, start_state, parent, -neg_g, expanded, root)
         if closed[key]:
             continue
         closed[key] = True
         expanded += 1
+        if progress is not None and expanded % PROGRESS_EVERY == 0:
+            progress(expanded, f)  # f never decreases (h is consistent): a lower bound
         if expanded > lat.st.max_nodes:
             raise Unreachable(f"the search stopped after {lat.st.max_nodes:,} lattice nodes "
                               "without reaching the goal", "raise --max-nodes, relax "
@@ -434,8 +474,11 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int) -> Plan:
         better = np.where(is_goal, g2 < goal_g, ~closed.get(node) & (g2 < best.get(node)))
         if not better.any():
             continue
-        h2 = lat.h(cells[better])
+        h2 = lat.h(cells[better], np.where(is_goal[better], 0, keys[better]))
         h2[is_goal[better]] = 0.0
+        if not np.isfinite(h2).all():  # no sequence of moves turns it to the goal heading
+            keep = np.isfinite(h2)
+            h2, better = h2[keep], np.flatnonzero(better)[keep]
         for r, k, gg, hh in zip(rows[better].tolist(), keys[better].tolist(),
                                 g2[better].tolist(), h2.tolist(), strict=True):
             if k == GOAL:

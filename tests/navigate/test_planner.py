@@ -4,6 +4,7 @@ same lattice), never through an obstacle, unreachable goals reported with their 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -74,6 +75,27 @@ def test_cost_equals_an_exhaustive_search_of_the_lattice(seed, obstacles, goal):
     exhaustive = brute_force(_lattice(lib, arena, start, goal, SMALL), start, 0)
     try:
         p = plan(lib, arena, start, 0, goal, SMALL)
+    except Unreachable as e:
+        assert exhaustive == math.inf, f"A* said {e.reason}, the lattice has {exhaustive}"
+        return
+    assert p.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
+
+
+@settings(max_examples=12, suppress_health_check=[HealthCheck.too_slow])
+@given(obstacles=circles, goal=goals, s0=st.integers(0, 3))
+def test_the_i_shape_plan_costs_what_an_exhaustive_search_finds(obstacles, goal, s0):
+    """The paper's I-shape is where the progress bound is strongest (it translates along
+    its own axis only, and its switches add a stride): still the cheapest plan."""
+    lib = build_library(paper_rewards("i-shape"), top=2)
+    arena = _circles(obstacles)
+    start = np.zeros(3)
+    s = Settings(tolerance=(25.0, 20.0), lattice=(40.0, 30.0), cycles=(1, 2, 3),
+                 max_nodes=1_000_000, clearance=2.0)
+    if not arena.clear(start, 0.0)[0] or not arena.clear(np.asarray(goal), 0.0)[0]:
+        return
+    exhaustive = brute_force(_lattice(lib, arena, start, goal, s), start, s0)
+    try:
+        p = plan(lib, arena, start, s0, goal, s)
     except Unreachable as e:
         assert exhaustive == math.inf, f"A* said {e.reason}, the lattice has {exhaustive}"
         return
@@ -169,3 +191,55 @@ def test_the_straight_translation_is_one_segment_of_the_translation_gait():
     assert p.states()[:2] == ["10", "11"] and p.segments[0].move.cycles == 9
     assert p.cost == 28 and p.unit == "transitions"
     assert p.predicted_final == pytest.approx([161, -19, 0], abs=1e-9)
+
+
+@settings(max_examples=20, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), obstacles=circles, goal=goals, picks=st.integers(0, 2**32))
+def test_the_heuristic_is_consistent_on_every_move(seed, obstacles, goal, picks):
+    """h(u) <= c(u, v) + h(v) on every move from random lattice nodes (and h(u) <= c on
+    the moves that reach the goal): what the progress bound's proof claims, and what
+    makes A* with a closed set return a cheapest path."""
+    lib = build_library(random_rewards(seed=seed, with_durations=seed % 2 == 0), top=1)
+    arena = _circles(obstacles)
+    lat = _lattice(lib, arena, np.zeros(3), goal, SMALL)
+    rng = np.random.default_rng(picks)
+    size = lat.nx * lat.ny * lat.nbins * lat.k
+    for key in rng.integers(0, size, 40).tolist():
+        pose, s = lat.pose(key)
+        if not arena.clear(pose, 0.0)[0]:
+            continue
+        _, costs, keys, cells = lat.expand(pose, s)
+        node = keys != GOAL
+        for h in (lat.h, lambda p, k: lat.progress.h(p, (k // lat.k) % lat.nbins, k % lat.k,
+                                                      lat.goal, SMALL.tolerance)):
+            hu = float(h(np.atleast_2d(pose), np.array([key]))[0])
+            hv = np.zeros(len(keys))
+            if node.any():
+                hv[node] = h(cells[node], keys[node])
+            assert np.all(hu <= costs + hv + 1e-9), (hu, (costs + hv).min())
+
+
+@settings(max_examples=30, suppress_health_check=[HealthCheck.too_slow])
+@given(obstacles=circles, picks=st.integers(0, 2**32), bounded=st.booleans())
+def test_the_distance_field_decides_as_the_exact_test(obstacles, picks, bounded):
+    arena = _circles(obstacles) if bounded else arena_from_dict(
+        {"obstacles": [{"circle": {"x": x, "y": y, "r": r}} for x, y, r in obstacles]})
+    if arena.empty:
+        return
+    field = arena.field(BOUNDS)
+    rng = np.random.default_rng(picks)
+    poses = np.stack([rng.uniform(-400, 480, 400), rng.uniform(-400, 480, 400),
+                      rng.uniform(-180, 180, 400)], axis=1)
+    margins = rng.uniform(0, 40, 400)
+    ok, bad = field.classify(poses, margins)
+    exact = arena.clear(poses, margins)
+    assert not (ok & bad).any()
+    assert exact[ok].all() and not exact[bad].any()
+
+
+def test_a_library_planned_on_two_lattices_keeps_a_bound_per_heading_bin():
+    lib = build_library(paper_rewards("i-shape"), top=1)
+    goal = (100.0, 50.0, 90.0)
+    coarse = _lattice(lib, Arena(), np.zeros(3), goal, SMALL)
+    finer = _lattice(lib, Arena(), np.zeros(3), goal, replace(SMALL, lattice=(40.0, 30.0)))
+    assert (coarse.progress.nbins, finer.progress.nbins) == (8, 12)
