@@ -5,7 +5,7 @@ from __future__ import annotations
 import math
 
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 import protocol
@@ -157,10 +157,14 @@ def name_and_payload(draw: st.DrawFn) -> tuple[str, bytes]:
 
 @settings(max_examples=500, deadline=None)
 @given(name_and_payload())
+@example(("LOG", bytes(5) + b"\x22" + b"\x01" * 33 + b"\x80"))  # found by make test-stress
 def test_random_payloads_decode_or_raise_bad_payload(m: tuple[str, bytes]) -> None:
     """Whether bytes decode is checked against the schema's sizes: a message of scalars only
     takes exactly its size (every bit pattern is a value), any other message a length within
-    its min..max; what decodes re-encodes to the same bytes (lossy text/NaN: the same size)."""
+    its min..max; what decodes re-encodes to the same bytes. Lossy values re-encode to what
+    decodes to the same fields: a NaN (another NaN's bits, the same size), text that was
+    not UTF-8 (each bad byte became U+FFFD, three bytes: longer, and refused when that
+    passes the field's maximum)."""
     name, payload = m
     msg = protocol.SCHEMA.messages[name]
     fixed = all(f.kind == "scalar" for f in msg.fields)
@@ -172,8 +176,26 @@ def test_random_payloads_decode_or_raise_bad_payload(m: tuple[str, bytes]) -> No
     assert msg.min_len <= len(payload) <= msg.max_len
     lossy = any((isinstance(v, str) and "\ufffd" in v) or (isinstance(v, float) and math.isnan(v))
                 for v in fields.values())
-    again = protocol.encode_payload(name, fields)
-    if lossy:
-        assert len(again) == len(payload)
-    else:  # a payload that decodes re-encodes to the same bytes
-        assert again == payload
+    if not lossy:  # a payload that decodes re-encodes to the same bytes
+        assert protocol.encode_payload(name, fields) == payload
+        return
+    try:
+        again = protocol.encode_payload(name, fields)
+    except protocol.ProtocolError as e:  # replacement made a text longer than its field
+        texts = [f for f in msg.fields if f.kind == "str" and "\ufffd" in fields[f.name]]
+        assert any(len(fields[f.name].encode()) > f.max_len for f in texts), e
+        return
+    assert _same(protocol.decode_payload(name, again), fields), (fields, again.hex())
+
+
+def _same(a: dict, b: dict) -> bool:
+    """Field values equal, a NaN equal to a NaN."""
+    def eq(x: object, y: object) -> bool:
+        if isinstance(x, float) and isinstance(y, float) and math.isnan(x) and math.isnan(y):
+            return True
+        if isinstance(x, list | tuple) and isinstance(y, list | tuple):
+            return len(x) == len(y) and all(eq(u, v) for u, v in zip(x, y, strict=True))
+        if isinstance(x, dict) and isinstance(y, dict):
+            return x.keys() == y.keys() and all(eq(x[k], y[k]) for k in x)
+        return x == y
+    return a.keys() == b.keys() and all(eq(a[k], b[k]) for k in a)
