@@ -110,7 +110,7 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
                 break
             if n == max_segments:
                 break
-            pl = plan(lib, arena, p, state, goal, st)
+            pl = plan(lib, arena, p, state, goal, st, exact="first")
             out.plans.append(pl)
             log("plan", n=n, reason=reason, plan=pl.to_json())
             seg = pl.segments[0]

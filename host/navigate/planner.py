@@ -26,6 +26,30 @@ The footprint check along a move first asks ``Arena.field``'s distance grids, wh
 decide most samples with the same answer as ``Arena.clear``; only the others get the
 exact test.
 
+The plan is then made exact. Every move after the first starts from a cell's centre, so
+the composition of the moves from the exact start (what the robot is predicted to do)
+drifts from the lattice path by the snaps: a heading snapped by 2 degrees swings a 200 mm
+leg by 7 mm. Two things keep that in hand:
+
+- the footprint margin of every sample also covers one snap: half a cell's diagonal plus
+  half a heading bin times the sample's reach from the move's start (R_CIRC plus its
+  chord), so a move checked from a cell's centre is also clear from any exact pose that
+  snaps to that cell;
+- ``_exact`` composes the plan from the exact start and keeps its moves up to the first
+  whose exact swept path is not clear, or (first search only) whose exact end strays from
+  the lattice path's by more than the tolerance, or, when the exact end misses the goal,
+  all but the last; then it searches again from the exact pose there. A search's first
+  move starts at its exact root and, by the margin above, its second is clear too, so
+  each round keeps at least one move and the rounds end (``EXACT_ROUNDS`` at most).
+
+The charge for a snap (``SNAP_CHARGE`` times what moving as far at the top rates costs) is
+high enough that the search does not round a gait's residual turn away move after move: at
+3 it did, and a learned I-shape plan to (300, 150, 90) ended 28 mm and 8 degrees off once
+composed exactly (a 10,11,01 move of 2 cycles turns 1.5 degrees and snapped back to its bin
+three times). The plan's ``lattice_cost`` is the first search's optimum, its ``cost`` the
+exact plan's time. The executor needs only the first segment exact (``exact="first"``): it
+runs that one and replans from the measured pose.
+
 The search is bounded: by the search area (the arena's bounds, else the box around start
 and goal grown by ``PAD_MM``) and by ``max_nodes`` expansions. An unreachable goal is an
 ``Unreachable`` with its reason: no gait turns (or moves) the robot, the inscribed disk of
@@ -56,9 +80,10 @@ DEFAULT_TOLERANCE = (10.0, 10.0)
 DEFAULT_MAX_NODES = 200_000
 DEFAULT_CLEARANCE = 5.0
 PAD_MM = 400.0
-SNAP_CHARGE = 3.0  # a snap costs this many times what moving as far would at the top rate
+SNAP_CHARGE = 10.0  # a snap costs this many times what moving as far would at the top rates
 PROGRESS_EVERY = 2_000
 SAMPLE_MM = 4.0  # a footprint point moves at most this between two checked poses
+EXACT_ROUNDS = 25  # searches ``_exact`` may add to make a plan exact
 
 
 class Unreachable(ManducaError):
@@ -193,9 +218,16 @@ def _family(lib: Library, s: int, prim: Primitive, st: Settings) -> _Family:
         pts.append(seg.reshape(-1, 3))
         tags.append(np.repeat(np.arange(1, kmax + 1), len(f)))
     samples, tag = np.concatenate(pts), np.concatenate(tags)
-    sxy, sth = sigma(sw, prim, tag, np.hypot(samples[:, 0], samples[:, 1]))
-    # the margin of a sample also covers the poses between it and its neighbours
-    m = margin(sxy, sth, st.k_sigma, st.clearance) + SAMPLE_MM / 2
+    chord = np.hypot(samples[:, 0], samples[:, 1])
+    sxy, sth = sigma(sw, prim, tag, chord)
+    # the margin of a sample also covers the poses between it and its neighbours, and
+    # how far the footprint there moves when the move starts one snap away (half a
+    # cell's diagonal, half a heading bin): a move checked from a cell's centre then
+    # holds from the exact pose a move from the exact pose ended at
+    cell, bin_deg = st.lattice
+    half_bin = math.radians(180.0 / max(1, round(360.0 / bin_deg)))
+    snap = cell * math.sqrt(0.5) + half_bin * (R_CIRC + chord)
+    m = margin(sxy, sth, st.k_sigma, st.clearance) + SAMPLE_MM / 2 + snap
     return _Family(s, prim, sw, ends, costs, samples, tag, m)
 
 
@@ -242,7 +274,7 @@ class Lattice:
         self.k = len(lib.states)
         # the moves depend on the library and the settings only: kept for the replans
         self._moves: dict[int, _StateMoves] = lib.cache.setdefault(
-            ("moves", st.cycles, st.k_sigma, st.clearance), {})
+            ("moves", st.cycles, st.k_sigma, st.clearance, st.lattice), {})
         key = ("facets", st.cycles, st.k_sigma, st.clearance, self.nbins)
         if key not in lib.cache:
             rates = []
@@ -333,6 +365,16 @@ class Lattice:
         a = np.abs(wrap(poses[:, 2] - self.goal[2]))
         return (d <= self.st.tolerance[0]) & (a <= self.st.tolerance[1])
 
+    def clear_move(self, pose: np.ndarray, s: int, row: int) -> bool:
+        """Whether move ``row`` from state ``s`` keeps its margins along its swept path
+        from the exact ``pose`` (the exact test at every sample)."""
+        if self.arena.empty:
+            return True
+        m = self.moves_of(s)
+        f = int(m.fam_of_move[row])
+        use = (m.fam_of_sample == f) & (m.tags <= m.ks[row])
+        return bool(self.arena.clear(compose(pose, m.samples[use]), m.margins[use]).all())
+
     def expand(self, pose: np.ndarray, s: int
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(rows, costs, next keys, next poses) of every allowed move from ``pose`` in
@@ -387,9 +429,11 @@ def rate_facets(rates: np.ndarray) -> np.ndarray:
 
 
 def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
-         st: Settings | None = None, progress: Callable[[int, float], None] | None = None
-         ) -> Plan:
-    """The cheapest plan of the lattice from ``start`` (in ``start_state``) to ``goal``.
+         st: Settings | None = None, progress: Callable[[int, float], None] | None = None,
+         exact: str = "all") -> Plan:
+    """The cheapest plan of the lattice from ``start`` (in ``start_state``) to ``goal``,
+    made exact (module docstring): the whole plan (``exact="all"``), or only its first
+    segment (``"first"``: the executor runs that one and replans from the measured pose).
     ``progress(nodes expanded, lower bound on the plan's lattice_cost)`` is called every
     PROGRESS_EVERY expansions."""
     st = st or Settings()
@@ -400,7 +444,8 @@ def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
     if lat.reaches(start)[0]:
         return Plan(start, start_state, goal, [], 0.0, lib.unit, 0, list(lib.states))
     _check_capable(lib, arena, start, goal, st, area)
-    return _astar(lat, start, start_state, progress)
+    moves, cost, expanded = _astar(lat, start, start_state, progress)
+    return _exact(lat, start, start_state, moves, cost, expanded, progress, exact == "first")
 
 
 def search_area(arena: Arena, start: np.ndarray, goal: np.ndarray
@@ -439,8 +484,14 @@ def _check_capable(lib: Library, arena: Arena, start: np.ndarray, goal: np.ndarr
                           "move the obstacles, or the goal")
 
 
+_Raw = tuple[Move, np.ndarray, int]  # a move, the pose it was checked from, its row
+
+
 def _astar(lat: Lattice, start: np.ndarray, start_state: int,
-           progress: Callable[[int, float], None] | None = None) -> Plan:
+           progress: Callable[[int, float], None] | None = None
+           ) -> tuple[list[_Raw], float, int]:
+    """The cheapest lattice path from the exact ``start``: its moves (each with the pose
+    the search checked it from), its lattice cost and the nodes expanded."""
     size = lat.nx * lat.ny * lat.nbins * lat.k
     best = _Table(size, math.inf)
     closed = _Table(size, False)
@@ -453,7 +504,7 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int,
     while heap:
         f, neg_g, key = heapq.heappop(heap)
         if key == GOAL:
-            return _build(lat, start, start_state, parent, -neg_g, expanded, root)
+            return _unwind(lat, start, parent, root), -neg_g, expanded
         if closed[key]:
             continue
         closed[key] = True
@@ -526,22 +577,83 @@ class _Table:
         return np.array([self.d.get(int(k), self.default) for k in keys])
 
 
-def _build(lat: Lattice, start: np.ndarray, start_state: int, parent: dict, cost: float,
-           expanded: int, root: int) -> Plan:
-    moves: list[tuple[Move, np.ndarray]] = []
+def _unwind(lat: Lattice, start: np.ndarray, parent: dict, root: int) -> list[_Raw]:
+    moves: list[_Raw] = []
     key = GOAL
     while key in parent:
         prev, s, row = parent[key]
-        moves.append((lat.move(s, row), start if prev == root else lat.pose(prev)[0]))
+        moves.append((lat.move(s, row), start if prev == root else lat.pose(prev)[0], row))
         key = prev
     moves.reverse()
+    return moves
+
+
+def _first_segment(moves: list[_Raw]) -> int:
+    """How many of ``moves`` merge into the first segment (``_merged``)."""
+    n = 1
+    while (n < len(moves) and moves[n][0].switch is None
+           and moves[n][0].primitive == moves[0][0].primitive):
+        n += 1
+    return n
+
+
+def _exact_prefix(lat: Lattice, pose: np.ndarray, moves: list[_Raw], first: bool,
+                  strays: bool) -> int:
+    """How many of ``moves``, composed from the exact ``pose``, hold: all of them when
+    every exact swept path is clear and the exact end reaches the goal. Else the moves
+    before the first whose path is not clear, or (``strays``) before the first whose
+    exact end strays from the lattice path's by more than the tolerance (so that the
+    next search can correct the drift on the long moves), or all but the last; at least
+    one (the first starts at the exact pose). With ``first``, only the moves of the
+    first segment are checked."""
+    tol = np.asarray(lat.st.tolerance) if strays else np.full(2, np.inf)
+    p = pose
+    upto = _first_segment(moves) if first else len(moves)
+    for i, (m, checked, row) in enumerate(moves[:upto]):
+        if i and not lat.clear_move(p, m.state, row):
+            return i
+        p = compose(p, m.displacement)
+        lattice_end = moves[i + 1][1] if i + 1 < len(moves) else compose(checked,
+                                                                          m.displacement)
+        if i and (np.asarray(error(p, lattice_end)) > tol).any():
+            return i
+    if upto < len(moves) or lat.reaches(p)[0]:
+        return len(moves)
+    return max(1, len(moves) - 1)
+
+
+def _exact(lat: Lattice, start: np.ndarray, start_state: int, moves: list[_Raw],
+           lattice_cost: float, expanded: int,
+           progress: Callable[[int, float], None] | None, first: bool = False) -> Plan:
+    """The plan whose moves, composed from the exact start, stay clear and end within
+    tolerance (module docstring); raises Unreachable after EXACT_ROUNDS searches."""
+    kept: list[_Raw] = []
+    pose = np.asarray(start, dtype=float)
+    for n_round in range(EXACT_ROUNDS):
+        n_keep = _exact_prefix(lat, pose, moves, first, n_round == 0)
+        if n_keep == len(moves):
+            kept += moves
+            break
+        for m, checked, row in moves[:n_keep]:
+            kept.append((m, checked, row))
+            pose = compose(pose, m.displacement)
+        if lat.reaches(pose)[0]:
+            break
+        state = kept[-1][0].primitive.start if kept else start_state
+        moves, _, n = _astar(lat, pose, state, progress)
+        expanded += n
+    else:
+        raise Unreachable(f"the lattice plan does not hold when composed exactly: after "
+                          f"{EXACT_ROUNDS} corrections its end is still "
+                          f"{error(pose, lat.goal)[0]:.0f} mm from the goal",
+                          "use a finer --lattice")
     segs: list[Segment] = []
-    p = start
-    for move, lat_start in _merged(moves):
+    p = np.asarray(start, dtype=float)
+    for move, lat_start in _merged([(m, c) for m, c, _ in kept]):
         p = compose(p, move.displacement)
         segs.append(Segment(move, p, lat_start))
-    return Plan(start, start_state, lat.goal, segs, cost, lat.lib.unit, expanded,
-                list(lat.lib.states))
+    return Plan(np.asarray(start, dtype=float), start_state, lat.goal, segs, lattice_cost,
+                lat.lib.unit, expanded, list(lat.lib.states))
 
 
 def _merged(moves: list[tuple[Move, np.ndarray]]) -> list[tuple[Move, np.ndarray]]:

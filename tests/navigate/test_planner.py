@@ -15,7 +15,7 @@ from host.errors import UsageError
 from host.navigate import Arena, Settings, Unreachable, build_library, plan
 from host.navigate.arena import arena_from_dict
 from host.navigate.planner import GOAL, Lattice, search_area
-from host.navigate.poses import compose
+from host.navigate.poses import compose, error
 from host.synthetic import paper_rewards, random_rewards
 
 SMALL = Settings(tolerance=(25.0, 30.0), lattice=(40.0, 45.0), cycles=(1, 2, 3),
@@ -79,6 +79,7 @@ def test_cost_equals_an_exhaustive_search_of_the_lattice(seed, obstacles, goal):
         assert exhaustive == math.inf, f"A* said {e.reason}, the lattice has {exhaustive}"
         return
     assert p.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
+    assert_exact(p, arena, SMALL)
 
 
 @settings(max_examples=12, suppress_health_check=[HealthCheck.too_slow])
@@ -116,11 +117,36 @@ def test_the_plan_never_touches_an_obstacle(obstacles, goal):
         p = plan(lib, arena, start, 0, goal, s)
     except Unreachable:
         return
-    for n, seg in enumerate(p.segments):
-        # the lattice path the planner checked, and the first segment exactly as it runs
-        froms = [seg.lattice_start] + ([p.start] if n == 0 else [])
-        for pose in froms:
-            assert min_clearance(arena, pose, seg.move) > 0.0
+    for seg in p.segments:  # the lattice path the planner checked
+        assert min_clearance(arena, seg.lattice_start, seg.move) > 0.0
+    assert_exact(p, arena, s)
+
+
+def assert_exact(p, arena: Arena, s: Settings) -> None:
+    """The plan as the robot is predicted to run it (its moves composed from the exact
+    start) reaches the goal, and every segment's swept path from its exact start is clear."""
+    d, a = error(p.predicted_final, p.goal)
+    assert d <= s.tolerance[0] + 1e-9 and a <= s.tolerance[1] + 1e-9, (d, a)
+    pose = p.start
+    for seg in p.segments:
+        assert min_clearance(arena, pose, seg.move) > 0.0
+        pose = seg.predicted
+
+
+def test_a_plan_composed_exactly_still_reaches_the_goal():
+    """A translation gait that turns a little each cycle (1.2 degrees here): on a 5 degree
+    lattice a short move of it snaps back to its heading bin, so a lattice path can cancel
+    the turn move after move. Composed from the start, such a plan missed (300, 150, 90)
+    by 21 mm here (by 28 mm and 8 degrees on a learned I-shape) before the plan was made
+    exact."""
+    r = paper_rewards("i-shape")
+    th = r.T["Ttheta"].copy()
+    for a, b in ((1, 2), (2, 3), (3, 1)):  # 01 -> 10 -> 11 -> 01, S_I1 and its rotations
+        th[a, b] += 0.4
+    lib = build_library(replace(r, T={**r.T, "Ttheta": th}))
+    s = Settings()
+    p = plan(lib, Arena(), np.zeros(3), 0, (300.0, 150.0, 90.0), s)
+    assert_exact(p, Arena(), s)
 
 
 def min_clearance(arena: Arena, pose: np.ndarray, move) -> float:
