@@ -138,6 +138,7 @@ def _emulator_figures(goal=(150.0, 0.0, 0.0)) -> list[Figure]:
                         settle_s=0.3, pose=pose)
         run.write_meta(meta)
         make_learner(dev, pose, run, meta).learn()
+        emu.set_speed(20.0)  # closed loop: at speed 0 the board outruns the pose reads
         lib = build_library(load(run.rewards_path))
         t = emu.truth()
         start = np.array([t["x_mm"], t["y_mm"], t["theta_deg"]])
@@ -154,7 +155,7 @@ def _emulator_figures(goal=(150.0, 0.0, 0.0)) -> list[Figure]:
          f"{d:.1f} mm, {a:.1f} deg", f"the first plan predicted {pd:.1f} mm, {pa:.1f} deg"),
         ("emulator: motion time", f"{out.moving_s:.1f} s device, {out.segments} segments",
          f"the first plan: {planned.cost:.1f} s, {len(planned.segments)} segments"),
-        ("emulator: wall time of the run", f"{wall:.1f} s", "speed 0 (as fast as possible)"),
+        ("emulator: wall time of the run", f"{wall:.1f} s", "speed 20 (20x real time)"),
     ]
 
 

@@ -1,7 +1,10 @@
 """``manduca navigate`` end to end on the emulator (issue #29 checks).
 
 The I-shape is learned on the table once (20 rounds, emulator speed 0), then every test
-drives a fresh emulator of the same robot, ground truth from the observer:
+drives a fresh emulator of the same robot at 20x real time, ground truth from the
+observer (not at speed 0: free-running, the board runs a gait's cycles faster than the
+host reads the pose after each, and the closed loop would see where the robot was some
+cycles later):
 
 - a goal reachable by translation alone, through the CLI (runs on today's plant);
 - (300 mm, 150 mm, 90°) with and without an obstacle on the straight path: within 10 mm
@@ -47,7 +50,7 @@ def learned(request, tmp_path_factory) -> Path:
     from host.pose.sim import SimPose
 
     root = tmp_path_factory.mktemp("navigate")
-    with _robot(Emulator) as (emu, dev):
+    with _robot(Emulator, speed=0) as (emu, dev):
         pose = SimPose(emulator=emu)
         pose.start(dev)
         run = RunDir.create("i-shape", root)
@@ -59,17 +62,19 @@ def learned(request, tmp_path_factory) -> Path:
 
 
 class _robot:
-    """A fresh I-shape emulator at speed 0, calibrated, and a device on it."""
+    """A fresh I-shape emulator (20x real time unless told), calibrated, and a device on
+    it."""
 
-    def __init__(self, emulator_cls):
-        self.emu = emulator_cls(preset="i-shape", surface="table", seed=1, speed=0)
+    def __init__(self, emulator_cls, speed: float = 20.0):
+        self.emu = emulator_cls(preset="i-shape", surface="table", seed=1, speed=speed)
+        self.speed = speed
 
     def __enter__(self):
         from host.cli.demo_cmds import relax_link_watchdog
         from host.device import Device
 
         self.dev = Device.open(self.emu.serial_url)
-        relax_link_watchdog(self.dev, 0)
+        relax_link_watchdog(self.dev, self.speed)
         self.dev.calibrate()
         return self.emu, self.dev
 
