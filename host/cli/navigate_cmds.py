@@ -199,6 +199,11 @@ def print_plan(pl: Any, wall: float | None = None) -> None:
     d, a = error(pl.predicted_final, pl.goal)
     print(f"predicted final: {', '.join(f'{v:.1f}' for v in pl.predicted_final)}; "
           f"{d:.1f} mm and {a:.1f} deg from the goal")
+    if not pl.exact:
+        print("warning: composed from the start, this plan ends outside --tolerance (the "
+              "lattice path reaches it; no repair of the drift held): a finer --lattice "
+              "helps; on the robot the closed loop replans from the measured pose",
+              file=sys.stderr)
 
 
 def _write_json(path: str, obj: Any) -> None:

@@ -41,6 +41,9 @@ leg by 7 mm. Two things keep that in hand:
   all but the last; then it searches again from the exact pose there. A search's first
   move starts at its exact root and, by the margin above, its second is clear too, so
   each round keeps at least one move and the rounds end (``EXACT_ROUNDS`` at most).
+  When no repair holds (a lattice too coarse for its tolerance), the plan is the last
+  one whose exact path is clear, with ``exact`` False (the CLI warns; the executor
+  replans from the measured pose anyway); with none, Unreachable.
 
 The charge for a snap (``SNAP_CHARGE`` times what moving as far at the top rates costs) is
 high enough that the search does not round a gait's residual turn away move after move: at
@@ -89,9 +92,11 @@ EXACT_ROUNDS = 25  # searches ``_exact`` may add to make a plan exact
 class Unreachable(ManducaError):
     """The goal cannot be reached; ``reason`` says why. Exit code 1."""
 
-    def __init__(self, reason: str, hint: str | None = None):
+    def __init__(self, reason: str, hint: str | None = None,
+                 lattice_cost: float | None = None):
         super().__init__(f"unreachable: {reason}", hint)
         self.reason = reason
+        self.lattice_cost = lattice_cost  # set when the lattice has a plan that fails exactly
 
 
 @dataclass(frozen=True)
@@ -129,6 +134,7 @@ class Plan:
     unit: str
     expanded: int
     states_names: list[str] = field(default_factory=list)
+    exact: bool = True  # predicted_final is within tolerance (module docstring)
 
     @property
     def cost(self) -> float:
@@ -156,7 +162,7 @@ class Plan:
                 "segments": [s.to_json(self.states_names) for s in self.segments],
                 "predicted_final": [float(v) for v in self.predicted_final],
                 "cost": self.cost, "cost_unit": self.unit, "lattice_cost": self.lattice_cost,
-                "expanded": self.expanded}
+                "expanded": self.expanded, "exact": self.exact}
 
     def track(self) -> np.ndarray:
         """The predicted pose after every transition, from the start (continuous)."""
@@ -626,34 +632,66 @@ def _exact(lat: Lattice, start: np.ndarray, start_state: int, moves: list[_Raw],
            lattice_cost: float, expanded: int,
            progress: Callable[[int, float], None] | None, first: bool = False) -> Plan:
     """The plan whose moves, composed from the exact start, stay clear and end within
-    tolerance (module docstring); raises Unreachable after EXACT_ROUNDS searches."""
+    tolerance (module docstring). When no repair holds (a lattice too coarse for the
+    tolerance) but the plan's exact path is clear, that plan, with ``exact`` False: its
+    ``predicted_final`` then says how far off it ends. Else Unreachable."""
     kept: list[_Raw] = []
     pose = np.asarray(start, dtype=float)
+    fallback: list[_Raw] | None = None
     for n_round in range(EXACT_ROUNDS):
         n_keep = _exact_prefix(lat, pose, moves, first, n_round == 0)
         if n_keep == len(moves):
             kept += moves
             break
+        if _all_clear(lat, pose, moves):
+            fallback = kept + moves
         for m, checked, row in moves[:n_keep]:
             kept.append((m, checked, row))
             pose = compose(pose, m.displacement)
         if lat.reaches(pose)[0]:
             break
         state = kept[-1][0].primitive.start if kept else start_state
-        moves, _, n = _astar(lat, pose, state, progress)
+        try:
+            moves, _, n = _astar(lat, pose, state, progress)
+        except Unreachable:
+            moves = []
+        if not moves:
+            if fallback is None:
+                raise Unreachable("the lattice's plan touches an obstacle or a wall when its "
+                                  "moves are composed from the exact start, and no repair "
+                                  "of it holds", "use a finer --lattice", lattice_cost)
+            return _plan_of(lat, start, start_state, fallback, lattice_cost, expanded,
+                            exact=False)
         expanded += n
     else:
-        raise Unreachable(f"the lattice plan does not hold when composed exactly: after "
-                          f"{EXACT_ROUNDS} corrections its end is still "
-                          f"{error(pose, lat.goal)[0]:.0f} mm from the goal",
-                          "use a finer --lattice")
+        if fallback is None:
+            raise Unreachable(f"the lattice plan does not hold when composed exactly: after "
+                              f"{EXACT_ROUNDS} corrections it is still "
+                              f"{error(pose, lat.goal)[0]:.0f} mm from the goal",
+                              "use a finer --lattice", lattice_cost)
+        return _plan_of(lat, start, start_state, fallback, lattice_cost, expanded,
+                        exact=False)
+    return _plan_of(lat, start, start_state, kept, lattice_cost, expanded, exact=True)
+
+
+def _all_clear(lat: Lattice, pose: np.ndarray, moves: list[_Raw]) -> bool:
+    """Whether every move's swept path, composed from the exact ``pose``, is clear."""
+    for m, _checked, row in moves:
+        if not lat.clear_move(pose, m.state, row):
+            return False
+        pose = compose(pose, m.displacement)
+    return True
+
+
+def _plan_of(lat: Lattice, start: np.ndarray, start_state: int, moves: list[_Raw],
+             lattice_cost: float, expanded: int, exact: bool) -> Plan:
     segs: list[Segment] = []
     p = np.asarray(start, dtype=float)
-    for move, lat_start in _merged([(m, c) for m, c, _ in kept]):
+    for move, lat_start in _merged([(m, c) for m, c, _ in moves]):
         p = compose(p, move.displacement)
         segs.append(Segment(move, p, lat_start))
     return Plan(np.asarray(start, dtype=float), start_state, lat.goal, segs, lattice_cost,
-                lat.lib.unit, expanded, list(lat.lib.states))
+                lat.lib.unit, expanded, list(lat.lib.states), exact=exact)
 
 
 def _merged(moves: list[tuple[Move, np.ndarray]]) -> list[tuple[Move, np.ndarray]]:

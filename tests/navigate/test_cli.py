@@ -129,3 +129,41 @@ def test_plot_draws_a_navigation_run_and_refuses_a_damaged_one(capsys, rewards, 
     code, _, err = run(capsys, "plot", str(tmp_path / "go"))
     assert code == 2
     assert_one_error(err, "line 2 is not JSON")
+
+
+def test_a_plan_that_does_not_hold_exactly_says_so(capsys, tmp_path, monkeypatch):
+    """When no repair of the lattice plan's drift holds (forced here: every search after
+    the first finds nothing, the search rounding a turning gait's residual at the old
+    snap charge), the plan is the lattice's, marked inexact in --json and warned about."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    import host.navigate.planner as planner
+    from host.navigate.poses import error
+
+    r = paper_rewards("i-shape")
+    th = r.T["Ttheta"].copy()
+    for a, b in ((1, 2), (2, 3), (3, 1)):
+        th[a, b] += 0.4
+    path = tmp_path / "rewards.json"
+    save(replace(r, T={**r.T, "Ttheta": th}), path)
+    first = planner._astar
+    calls = []
+
+    def only_the_first(*args, **kw):
+        calls.append(1)
+        if len(calls) > 1:
+            raise planner.Unreachable("forced: no repair")
+        return first(*args, **kw)
+
+    monkeypatch.setattr(planner, "SNAP_CHARGE", 3.0)
+    monkeypatch.setattr(planner, "_astar", only_the_first)
+    code, out, err = run(capsys, "navigate", "--rewards", str(path), "--goal", "300,150,90",
+                         "--plan-only", "--json", str(tmp_path / "plan.json"))
+    assert code == 0, err
+    assert len(calls) == 2 and "warning: composed from the start" in err
+    d = json.loads((tmp_path / "plan.json").read_text())
+    assert d["exact"] is False
+    miss = error(np.array(d["predicted_final"]), np.array([300.0, 150.0, 90.0]))
+    assert miss[0] > 10.0 or miss[1] > 10.0  # what the warning is about

@@ -76,6 +76,9 @@ def test_cost_equals_an_exhaustive_search_of_the_lattice(seed, obstacles, goal):
     try:
         p = plan(lib, arena, start, 0, goal, SMALL)
     except Unreachable as e:
+        if e.lattice_cost is not None:  # the lattice's plan does not hold composed exactly
+            assert e.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
+            return
         assert exhaustive == math.inf, f"A* said {e.reason}, the lattice has {exhaustive}"
         return
     assert p.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
@@ -98,9 +101,13 @@ def test_the_i_shape_plan_costs_what_an_exhaustive_search_finds(obstacles, goal,
     try:
         p = plan(lib, arena, start, s0, goal, s)
     except Unreachable as e:
+        if e.lattice_cost is not None:  # the lattice's plan does not hold composed exactly
+            assert e.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
+            return
         assert exhaustive == math.inf, f"A* said {e.reason}, the lattice has {exhaustive}"
         return
     assert p.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
+    assert_exact(p, arena, s)
 
 
 @settings(max_examples=15, suppress_health_check=[HealthCheck.too_slow])
@@ -124,9 +131,12 @@ def test_the_plan_never_touches_an_obstacle(obstacles, goal):
 
 def assert_exact(p, arena: Arena, s: Settings) -> None:
     """The plan as the robot is predicted to run it (its moves composed from the exact
-    start) reaches the goal, and every segment's swept path from its exact start is clear."""
+    start): every segment's swept path from its exact start is clear, and it reaches the
+    goal unless the plan says it does not (``exact`` False: no repair held on a lattice
+    this coarse)."""
     d, a = error(p.predicted_final, p.goal)
-    assert d <= s.tolerance[0] + 1e-9 and a <= s.tolerance[1] + 1e-9, (d, a)
+    reaches = d <= s.tolerance[0] + 1e-9 and a <= s.tolerance[1] + 1e-9
+    assert reaches == p.exact, (d, a, p.exact)
     pose = p.start
     for seg in p.segments:
         assert min_clearance(arena, pose, seg.move) > 0.0
@@ -146,6 +156,7 @@ def test_a_plan_composed_exactly_still_reaches_the_goal():
     lib = build_library(replace(r, T={**r.T, "Ttheta": th}))
     s = Settings()
     p = plan(lib, Arena(), np.zeros(3), 0, (300.0, 150.0, 90.0), s)
+    assert p.exact
     assert_exact(p, Arena(), s)
 
 
