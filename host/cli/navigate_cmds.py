@@ -33,8 +33,11 @@ without them) over moves "k cycles of a gait" (the best gaits of every task and 
 runners-up, from every starting state), switches between gaits included. It is optimal
 on the (x, y, heading, state) lattice (--lattice) and keeps the 135 x 60 mm footprint
 --clearance mm plus --replan-sigma sigmas of the predicted uncertainty from every
-obstacle. On the device it replans from the measured pose after every segment, and at
-once when a cycle ends more than --replan-sigma sigmas from the prediction. A long search
+obstacle, as the robot runs it: the moves composed from the exact start (a move ends in
+a lattice cell; the plan is repaired where that drift matters, and says so with a warning
+and "exact": false in --json where no repair holds). On the device it replans from the
+measured pose after every segment, and at once when a cycle ends more than --replan-sigma
+sigmas from the prediction. A long search
 reports on stderr, every 2,000 nodes, how many it expanded and the least lattice cost
 (the moves' cost plus the lattice's snap charges) a plan can still have."""
 
