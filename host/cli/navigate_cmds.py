@@ -37,9 +37,9 @@ obstacle, as the robot runs it: the moves composed from the exact start (a move 
 a lattice cell; the plan is repaired where that drift matters, and says so with a warning
 and "exact": false in --json where no repair holds). On the device it replans from the
 measured pose after every segment, and at once when a cycle ends more than --replan-sigma
-sigmas from the prediction. A long search
-reports on stderr, every 2,000 nodes, how many it expanded and the least lattice cost
-(the moves' cost plus the lattice's snap charges) a plan can still have."""
+sigmas from the prediction. A long search reports on stderr, every 2,000 nodes, how many
+it expanded and the least lattice cost (the moves' cost plus the lattice's snap charges)
+a plan can still have."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
