@@ -689,6 +689,7 @@ def _plan_of(lat: Lattice, start: np.ndarray, start_state: int, moves: list[_Raw
     p = np.asarray(start, dtype=float)
     for move, lat_start in _merged([(m, c) for m, c, _ in moves]):
         p = compose(p, move.displacement)
+        p[2] = wrap(p[2])  # headings as a user reads them, in [-180, 180)
         segs.append(Segment(move, p, lat_start))
     return Plan(np.asarray(start, dtype=float), start_state, lat.goal, segs, lattice_cost,
                 lat.lib.unit, expanded, list(lat.lib.states), exact=exact)

@@ -34,14 +34,16 @@ def test_plan_only_prints_writes_and_plots(capsys, rewards, tmp_path):
     assert {"gait", "cycles", "predicted"} <= set(d["segments"][0])
     assert d["predicted_final"] == d["segments"][-1]["predicted"]
     # the states compose, with the file's T, into the predicted final pose
-    from host.navigate.poses import compose
+    from host.navigate.poses import compose, wrap
 
     r = paper_rewards("i-shape")
     p = [0.0, 0.0, 0.0]
     idx = [r.states.index(s) for s in d["states"]]
     for i, j in zip(idx, idx[1:], strict=False):
         p = compose(p, [r.T[a][i, j] for a in ("Tx", "Ty", "Ttheta")]).tolist()
-    assert p == pytest.approx(d["predicted_final"], abs=1e-6)
+    assert p[:2] == pytest.approx(d["predicted_final"][:2], abs=1e-6)
+    assert wrap(p[2] - d["predicted_final"][2]) == pytest.approx(0.0, abs=1e-6)
+    assert all(-180.0 <= s["predicted"][2] < 180.0 for s in d["segments"])
     assert (tmp_path / "plan.png").stat().st_size > 1000
 
 
