@@ -69,7 +69,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="replan when a cycle ends this many sigmas off the prediction; the "
                    "safety margin is as many sigmas (3)")
     p.add_argument("--clearance", type=float, default=5.0,
-                   help="mm kept from obstacles on top of the margin (5)")
+                   help="mm kept from obstacles on top of the uncertainty's margin, on "
+                   "the lattice; the exact path may use it for the lattice's snaps (5)")
     p.add_argument("--top", type=int, default=3,
                    help="gaits per task: the best and runners-up (3)")
     p.add_argument("--lattice", default="5,5", metavar="MM,DEG",

@@ -31,16 +31,20 @@ the composition of the moves from the exact start (what the robot is predicted t
 drifts from the lattice path by the snaps: a heading snapped by 2 degrees swings a 200 mm
 leg by 7 mm. Two things keep that in hand:
 
-- the footprint margin of every sample also covers one snap: half a cell's diagonal plus
-  half a heading bin times the sample's reach from the move's start (R_CIRC plus its
-  chord), so a move checked from a cell's centre is also clear from any exact pose that
-  snaps to that cell;
+- the lattice keeps the footprint ``--clearance`` plus k sigma of the predicted
+  uncertainty from every obstacle; the exact path needs to keep only the k sigma: the
+  clearance is what the snaps may take. (A cheapest path grazes its margins, so without
+  that allowance a move clear from a cell's centre is often not clear from the pose the
+  robot really reaches, and the repairs below went round in circles. Making the lattice's
+  margin cover a whole snap instead, half a cell's diagonal plus half a heading bin times
+  the footprint's reach, planned one obstacle on the way in 112 s and 104 transitions
+  against 18 s and 76 here: the chord term makes every long move near an obstacle wide);
 - ``_exact`` composes the plan from the exact start and keeps its moves up to the first
   whose exact swept path is not clear, or (first search only) whose exact end strays from
   the lattice path's by more than the tolerance, or, when the exact end misses the goal,
   all but the last; then it searches again from the exact pose there. A search's first
-  move starts at its exact root and, by the margin above, its second is clear too, so
-  each round keeps at least one move and the rounds end (``EXACT_ROUNDS`` at most).
+  move starts at its exact root, so each round keeps at least one move and the rounds
+  end (``EXACT_ROUNDS`` at most).
   When no repair holds (a lattice too coarse for its tolerance), the plan is the last
   one whose exact path is clear, with ``exact`` False (the CLI warns; the executor
   replans from the measured pose anyway); with none, Unreachable.
@@ -224,16 +228,9 @@ def _family(lib: Library, s: int, prim: Primitive, st: Settings) -> _Family:
         pts.append(seg.reshape(-1, 3))
         tags.append(np.repeat(np.arange(1, kmax + 1), len(f)))
     samples, tag = np.concatenate(pts), np.concatenate(tags)
-    chord = np.hypot(samples[:, 0], samples[:, 1])
-    sxy, sth = sigma(sw, prim, tag, chord)
-    # the margin of a sample also covers the poses between it and its neighbours, and
-    # how far the footprint there moves when the move starts one snap away (half a
-    # cell's diagonal, half a heading bin): a move checked from a cell's centre then
-    # holds from the exact pose a move from the exact pose ended at
-    cell, bin_deg = st.lattice
-    half_bin = math.radians(180.0 / max(1, round(360.0 / bin_deg)))
-    snap = cell * math.sqrt(0.5) + half_bin * (R_CIRC + chord)
-    m = margin(sxy, sth, st.k_sigma, st.clearance) + SAMPLE_MM / 2 + snap
+    sxy, sth = sigma(sw, prim, tag, np.hypot(samples[:, 0], samples[:, 1]))
+    # the margin of a sample also covers the poses between it and its neighbours
+    m = margin(sxy, sth, st.k_sigma, st.clearance) + SAMPLE_MM / 2
     return _Family(s, prim, sw, ends, costs, samples, tag, m)
 
 
@@ -280,7 +277,7 @@ class Lattice:
         self.k = len(lib.states)
         # the moves depend on the library and the settings only: kept for the replans
         self._moves: dict[int, _StateMoves] = lib.cache.setdefault(
-            ("moves", st.cycles, st.k_sigma, st.clearance, st.lattice), {})
+            ("moves", st.cycles, st.k_sigma, st.clearance), {})
         key = ("facets", st.cycles, st.k_sigma, st.clearance, self.nbins)
         if key not in lib.cache:
             rates = []
@@ -379,7 +376,10 @@ class Lattice:
         m = self.moves_of(s)
         f = int(m.fam_of_move[row])
         use = (m.fam_of_sample == f) & (m.tags <= m.ks[row])
-        return bool(self.arena.clear(compose(pose, m.samples[use]), m.margins[use]).all())
+        # the clearance is what the lattice's snaps may take: the exact path keeps the
+        # rest (k sigma of the predicted uncertainty)
+        keep = np.maximum(m.margins[use] - self.st.clearance, 0.0)
+        return bool(self.arena.clear(compose(pose, m.samples[use]), keep).all())
 
     def expand(self, pose: np.ndarray, s: int
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:

@@ -20,9 +20,8 @@ def rewards(tmp_path):
 
 
 def test_plan_only_prints_writes_and_plots(capsys, rewards, tmp_path):
-    # an obstacle beside the way (one across it is test_planner's; here it took 45 s)
     arena = tmp_path / "arena.json"
-    arena.write_text(json.dumps({"obstacles": [{"circle": {"x": 150, "y": -60, "r": 40}}]}))
+    arena.write_text(json.dumps({"obstacles": [{"circle": {"x": 150, "y": 75, "r": 40}}]}))
     code, out, err = run(capsys, "navigate", "--rewards", rewards, "--goal", "300,150,90",
                          "--plan-only", "--obstacles", str(arena), "--json",
                          str(tmp_path / "plan.json"), "--plot", str(tmp_path / "plan.png"),
