@@ -594,38 +594,52 @@ def _unwind(lat: Lattice, start: np.ndarray, parent: dict, root: int) -> list[_R
     return moves
 
 
+def _continues(prev: Move, m: Move) -> bool:
+    """Whether ``m`` merges into the segment of ``prev`` (``_merged``): the same
+    primitive, no switch between them."""
+    return m.switch is None and m.primitive == prev.primitive
+
+
 def _first_segment(moves: list[_Raw]) -> int:
     """How many of ``moves`` merge into the first segment (``_merged``)."""
     n = 1
-    while (n < len(moves) and moves[n][0].switch is None
-           and moves[n][0].primitive == moves[0][0].primitive):
+    while n < len(moves) and _continues(moves[0][0], moves[n][0]):
         n += 1
     return n
 
 
 def _exact_prefix(lat: Lattice, pose: np.ndarray, moves: list[_Raw], first: bool,
-                  strays: bool) -> int:
+                  strays: bool) -> tuple[int, bool]:
     """How many of ``moves``, composed from the exact ``pose``, hold: all of them when
     every exact swept path is clear and the exact end reaches the goal. Else the moves
     before the first whose path is not clear, or (``strays``) before the first whose
     exact end strays from the lattice path's by more than the tolerance (so that the
     next search can correct the drift on the long moves), or all but the last; at least
     one (the first starts at the exact pose). With ``first``, only the moves of the
-    first segment are checked."""
+    first segment are checked. Also, when not all hold, whether every move's exact path
+    is clear (``_exact``'s fallback)."""
     tol = np.asarray(lat.st.tolerance) if strays else np.full(2, np.inf)
     p = pose
     upto = _first_segment(moves) if first else len(moves)
+    n_keep = None
     for i, (m, checked, row) in enumerate(moves[:upto]):
         if i and not lat.clear_move(p, m.state, row):
-            return i
+            return i, False
         p = compose(p, m.displacement)
         lattice_end = moves[i + 1][1] if i + 1 < len(moves) else compose(checked,
                                                                           m.displacement)
         if i and (np.asarray(error(p, lattice_end)) > tol).any():
-            return i
-    if upto < len(moves) or lat.reaches(p)[0]:
-        return len(moves)
-    return max(1, len(moves) - 1)
+            n_keep, upto = i, i + 1
+            break
+    if n_keep is None:
+        if upto < len(moves) or lat.reaches(p)[0]:
+            return len(moves), True
+        n_keep = max(1, len(moves) - 1)
+    for m, _checked, row in moves[upto:]:  # the rest, for the fallback
+        if not lat.clear_move(p, m.state, row):
+            return n_keep, False
+        p = compose(p, m.displacement)
+    return n_keep, True
 
 
 def _exact(lat: Lattice, start: np.ndarray, start_state: int, moves: list[_Raw],
@@ -639,11 +653,11 @@ def _exact(lat: Lattice, start: np.ndarray, start_state: int, moves: list[_Raw],
     pose = np.asarray(start, dtype=float)
     fallback: list[_Raw] | None = None
     for n_round in range(EXACT_ROUNDS):
-        n_keep = _exact_prefix(lat, pose, moves, first, n_round == 0)
+        n_keep, clear = _exact_prefix(lat, pose, moves, first, n_round == 0)
         if n_keep == len(moves):
             kept += moves
             break
-        if _all_clear(lat, pose, moves):
+        if clear:
             fallback = kept + moves
         for m, checked, row in moves[:n_keep]:
             kept.append((m, checked, row))
@@ -674,15 +688,6 @@ def _exact(lat: Lattice, start: np.ndarray, start_state: int, moves: list[_Raw],
     return _plan_of(lat, start, start_state, kept, lattice_cost, expanded, exact=True)
 
 
-def _all_clear(lat: Lattice, pose: np.ndarray, moves: list[_Raw]) -> bool:
-    """Whether every move's swept path, composed from the exact ``pose``, is clear."""
-    for m, _checked, row in moves:
-        if not lat.clear_move(pose, m.state, row):
-            return False
-        pose = compose(pose, m.displacement)
-    return True
-
-
 def _plan_of(lat: Lattice, start: np.ndarray, start_state: int, moves: list[_Raw],
              lattice_cost: float, expanded: int, exact: bool) -> Plan:
     segs: list[Segment] = []
@@ -699,7 +704,7 @@ def _merged(moves: list[tuple[Move, np.ndarray]]) -> list[tuple[Move, np.ndarray
     """Consecutive moves of one primitive (no switch between them) as one segment."""
     out: list[tuple[Move, np.ndarray]] = []
     for m, p in moves:
-        if out and m.switch is None and out[-1][0].primitive == m.primitive:
+        if out and _continues(out[-1][0], m):
             prev, p0 = out[-1]
             out[-1] = (Move(prev.state, prev.primitive, prev.cycles + m.cycles, prev.switch), p0)
         else:
