@@ -37,9 +37,11 @@ obstacle, as the robot runs it: the moves composed from the exact start (a move 
 a lattice cell; the plan is repaired where that drift matters, and says so with a warning
 and "exact": false in --json where no repair holds). On the device it replans from the
 measured pose after every segment, and at once when a cycle ends more than --replan-sigma
-sigmas from the prediction. A long search reports on stderr, every 2,000 nodes, how many
-it expanded and the least lattice cost (the moves' cost plus the lattice's snap charges)
-a plan can still have."""
+sigmas from the prediction; each replan predicts a gait's cycle from the cycles of it the
+robot has run (the learned cycle counting as 2 of them; --no-adapt: the learned file
+alone), and the report lists each gait's learned and measured cycle. A long search
+reports on stderr, every 2,000 nodes, how many it expanded and the least lattice cost
+(the moves' cost plus the lattice's snap charges) a plan can still have."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -79,6 +81,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="bound on the lattice nodes the search expands (200000)")
     p.add_argument("--max-segments", type=int, default=40,
                    help="on the device: segments (replans) before giving up (40)")
+    p.add_argument("--no-adapt", action="store_true",
+                   help="on the device: predict every gait from the learned file only, not "
+                   "from the cycles it has run")
     p.add_argument("--name", default=None, help="run folder name: runs/NAME/navigate.jsonl "
                    "(default navigate-<time>)")
     p.add_argument("--runs-dir", default="runs", help="where run folders go (runs)")
@@ -140,6 +145,9 @@ def run_navigate(args: argparse.Namespace) -> int:
                          "read from it)", "drop --start-state, or add --plan-only")
     if args.plan_only and args.pose:
         raise UsageError("--plan-only uses no pose source", "drop --pose, or --plan-only")
+    if args.plan_only and args.no_adapt:
+        raise UsageError("--no-adapt changes what the robot's cycles teach a run; a plan "
+                         "alone uses the file only", "drop --no-adapt, or --plan-only")
     rewards = load(args.rewards)
     arena = load_arena(args.obstacles) if args.obstacles else Arena()
     lib = build_library(rewards, top=args.top)
@@ -210,6 +218,22 @@ def print_plan(pl: Any, wall: float | None = None) -> None:
               file=sys.stderr)
 
 
+def print_gaits(gaits: list[dict[str, Any]]) -> None:
+    """Each gait the run measured: its cycle as learned, as run, and as the last replans
+    predicted it."""
+    if not gaits:
+        return
+    from host.cli.common import print_table
+
+    def f(v: list[float]) -> str:
+        return ", ".join(f"{x:+.1f}" for x in v)
+
+    print_table("gaits as run (per cycle: mm, mm, deg)",
+                ["gait", "cycles run", "learned", "measured", "predicted"],
+                [(",".join(g["gait"]), f"{g['cycles']:.0f}", f(g["learned"]),
+                  f(g["measured"]), f(g["used"])) for g in gaits])
+
+
 def _write_json(path: str, obj: Any) -> None:
     from host.navigate.executor import _plain
     from host.rewards import write_json_atomic
@@ -247,9 +271,11 @@ def _run(args: argparse.Namespace, rewards: Any, lib: Any, arena: Any, goal: Any
                     tolerance=list(st.tolerance), arena=arena.to_json(),
                     pose_source=pose.describe(), settings={
                         "lattice": list(st.lattice), "replan_sigma": st.k_sigma,
-                        "clearance": st.clearance, "top": args.top})
+                        "clearance": st.clearance, "top": args.top,
+                        "adapt": not args.no_adapt})
                 try:
-                    out = navigate(dev, pose, lib, arena, goal, st, log, args.max_segments)
+                    out = navigate(dev, pose, lib, arena, goal, st, log, args.max_segments,
+                                   adapt=not args.no_adapt)
                 except KeyboardInterrupt:
                     sys.stderr.write(f"interrupted: the robot was stopped; the run is in "
                                      f"{folder}\n")
@@ -270,10 +296,12 @@ def _report(args: argparse.Namespace, out: Any, folder: Path, arena: Any, goal: 
           f"({out.replans_on_deviation} stopped on a deviation), {out.moving_s:.1f} s of "
           f"motion (planned: {out.plans[0].cost if out.plans else 0:.1f}); "
           f"run: {folder}")
+    print_gaits(out.gaits)
     if args.json:
         d = out.plans[0].to_json() if out.plans else {"segments": [], "states": []}
         d.update({"final": out.final, "error": list(out.error), "arrived": out.arrived,
-                  "executed_segments": out.segments, "moving_s": out.moving_s})
+                  "executed_segments": out.segments, "moving_s": out.moving_s,
+                  "gaits": out.gaits})
         _write_json(args.json, d)
     if args.plot:
         from host import plots

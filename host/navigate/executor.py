@@ -8,6 +8,11 @@ after every cycle; when the measured pose leaves ``k_sigma`` sigmas of the predi
 the next round replans at once, else it replans when the segment ends. It stops when the
 measured pose is within tolerance of the goal, or after ``max_segments`` rounds.
 
+Every segment's cycles are also measured (``host.navigate.adapt.CycleModel``): the next
+plans predict each gait's cycle from the blend of its learned composition and the cycles
+the robot has run of it, since a gait run cycle after cycle does not always do what its
+transitions, learned after other predecessors, compose to.
+
 Every plan, pose and segment goes to ``navigate.jsonl`` through ``log`` (one JSON object
 per line; ``manduca plot`` draws them). Leaving early (Ctrl-C, a fault) stops the robot:
 the gait iterator sends STOP when it is closed, and ``navigate`` sends one more.
@@ -26,9 +31,10 @@ from typing import Any
 import numpy as np
 
 from host.errors import DeviceError, ManducaError
+from host.navigate.adapt import CycleModel
 from host.navigate.arena import Arena
 from host.navigate.planner import Plan, Segment, Settings, plan
-from host.navigate.poses import compose, error, power, relative
+from host.navigate.poses import compose, error, power, relative, wrap
 from host.navigate.primitives import Library, sigma
 
 DEFAULT_MAX_SEGMENTS = 40
@@ -79,12 +85,15 @@ class Outcome:
     replans_on_deviation: int = 0
     device_s: float = 0.0  # device time from the first pose to the last (planning included)
     moving_s: float = 0.0  # the transitions' own durations, as the device reported them
+    gaits: list[dict[str, Any]] = field(default_factory=list)  # CycleModel.report() at the end
 
 
 def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarray,
              st: Settings, log: Callable[..., None], max_segments: int = DEFAULT_MAX_SEGMENTS,
-             settle_s: float = 0.3) -> Outcome:
-    """Drive the robot to ``goal``; raises Unreachable when a replan finds no way."""
+             settle_s: float = 0.3, adapt: bool = True) -> Outcome:
+    """Drive the robot to ``goal``; raises Unreachable when a replan finds no way. With
+    ``adapt`` every replan predicts each gait's cycle from the cycles measured so far
+    (``host.navigate.adapt``), else from the learned file alone."""
     from host.learning.runner import clear_benign_faults
 
     stat = clear_benign_faults(dev)
@@ -100,6 +109,7 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
     out = Outcome(False, first[:3], (0.0, 0.0))
     last_t = first[3]
     reason = "start"
+    model = CycleModel(lib) if adapt else None
     try:
         for n in range(max_segments + 1):
             p = out.final
@@ -110,12 +120,13 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
                 break
             if n == max_segments:
                 break
-            pl = plan(lib, arena, p, state, goal, st, exact="first")
+            pl = plan(model.library() if model else lib, arena, p, state, goal, st,
+                      exact="first")
             out.plans.append(pl)
             log("plan", n=n, reason=reason, plan=pl.to_json())
             seg = pl.segments[0]
             p_end, state, deviated = _run_segment(dev, pose_src, lib, seg, p, st, log, n,
-                                                  settle_s, out)
+                                                  settle_s, out, model)
             out.segments += 1
             out.final, last_t = p_end[:3], p_end[3]
             reason = "deviation" if deviated else "segment end"
@@ -127,9 +138,10 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
             stopped_by=getattr(e, "message", None) or type(e).__name__)
         raise
     out.device_s = float(last_t - first[3])  # the pose source's device clock
+    out.gaits = model.report() if model else []
     log("end", arrived=out.arrived, final=out.final, error=list(out.error),
         segments=out.segments, replans_on_deviation=out.replans_on_deviation,
-        device_s=out.device_s, moving_s=out.moving_s)
+        device_s=out.device_s, moving_s=out.moving_s, gaits=out.gaits)
     return out
 
 
@@ -141,8 +153,12 @@ def _measure(pose_src: Any) -> np.ndarray:
 
 def _run_segment(dev: Any, pose_src: Any, lib: Library, seg: Segment, p0: np.ndarray,
                  st: Settings, log: Callable[..., None], n: int, settle_s: float,
-                 out: Outcome) -> tuple[np.ndarray, int, bool]:
-    """Run one segment; (measured end pose, state, stopped on a deviation)."""
+                 out: Outcome, model: CycleModel | None = None
+                 ) -> tuple[np.ndarray, int, bool]:
+    """Run one segment; (measured end pose, state, stopped on a deviation). The cycles
+    run are reported to ``model``: from the pose after the switch to the settled end, or,
+    when a deviation stopped the gait mid-cycle, to the pose read after the last whole
+    cycle."""
     m, states = seg.move, lib.states
     prim = m.primitive
     base = p0
@@ -158,6 +174,7 @@ def _run_segment(dev: Any, pose_src: Any, lib: Library, seg: Segment, p0: np.nda
         log("pose", pose=base, t=q[3], segment=n, cycle=0,
             predicted=compose(p0, np.asarray(m.switch.d)))
     cycles, deviated, result = 0, False, "ok"
+    last, turn = base, 0.0  # the last pose read after a whole cycle; the turn unwrapped
     with contextlib.closing(dev.run_gait(list(prim.states), m.cycles, 0.0)) as events:
         for ev in events:
             if not hasattr(ev, "to_state"):
@@ -171,6 +188,8 @@ def _run_segment(dev: Any, pose_src: Any, lib: Library, seg: Segment, p0: np.nda
             cycles += 1
             q = _measure(pose_src)
             now = q[:3]
+            turn += float(wrap(now[2] - last[2]))
+            last = now
             pred = compose(base, power(prim.per_cycle, cycles))
             log("pose", pose=now, t=q[3], segment=n, cycle=cycles, predicted=pred)
             if cycles < m.cycles and _deviates(now, pred, base, prim, cycles, st):
@@ -184,10 +203,17 @@ def _run_segment(dev: Any, pose_src: Any, lib: Library, seg: Segment, p0: np.nda
     end = _measure(pose_src)
     st_now = dev.status().state
     state = states.index(st_now) if st_now in states else prim.start
+    measured = None
+    if model is not None and cycles and (deviated or result == "ok"):
+        stop = last if deviated else end[:3]
+        if not deviated:
+            turn += float(wrap(stop[2] - last[2]))
+        measured = model.observe(prim, base, stop, cycles, turn)
     log("segment", n=n, gait=list(prim.states), switch=None if m.switch is None else
         [states[m.switch.src], states[m.switch.dst]], cycles_asked=m.cycles,
         cycles_done=cycles, start=p0, end=end[:3], t=end[3], predicted_end=compose(
-            base, power(prim.per_cycle, cycles)), deviated=deviated, result=result)
+            base, power(prim.per_cycle, cycles)), deviated=deviated, result=result,
+        per_cycle_measured=measured)
     return end, state, deviated
 
 

@@ -59,6 +59,7 @@ def test_plan_only_prints_writes_and_plots(capsys, rewards, tmp_path):
     (["--obstacles", "/nonexistent/arena.json"], ["no such file"]),
     (["--goal", "150,75,0", "--obstacles", "ARENA"], ["inside an obstacle"]),
     (["--json", "/nonexistent/dir/plan.json"], ["--json", "does not exist"]),
+    (["--no-adapt"], ["--no-adapt", "--plan-only"]),
 ])
 def test_bad_input_is_one_line(capsys, rewards, tmp_path, extra, words):
     arena = tmp_path / "arena.json"

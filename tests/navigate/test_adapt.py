@@ -1,0 +1,181 @@
+"""``host.navigate.adapt``: the gaits' cycles as the executor measured them.
+
+The SE(2) root and the conjugation between a circuit's starting states are checked on
+random displacements; the blend and the rebuilt library exactly; and the closed loop on a
+fake robot whose translation strokes are slower than the learned file says: with the
+measured cycles, every segment lands where the blend predicts it and the loop arrives;
+without them it stops short again and again.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as hs
+
+from host.navigate import Arena, Settings, build_library
+from host.navigate.adapt import PRIOR_CYCLES, REBUILD_MM, CycleModel, inverse, root
+from host.navigate.poses import compose, power, relative, wrap
+from host.synthetic import paper_rewards
+
+disp = hs.tuples(hs.floats(-20, 20), hs.floats(-20, 20), hs.floats(-40, 40))
+
+
+@settings(max_examples=200, deadline=None)
+@given(disp, hs.integers(1, 12))
+def test_root_undoes_power(d, k):
+    d = np.array(d)
+    total = power(d, k)
+    got = root(total, d[2] * k, k)
+    if got is None:  # k turned copies cancel: only when the robot turned whole circles
+        assert abs(wrap(d[2] * k)) < 1e-6 or abs(d[2] * k) >= 360.0 - 1e-6
+        return
+    assert got == pytest.approx(d, abs=1e-6)
+
+
+@settings(max_examples=100, deadline=None)
+@given(disp)
+def test_inverse(d):
+    assert compose(np.array(d), inverse(np.array(d))) == pytest.approx(np.zeros(3), abs=1e-9)
+
+
+def _lib():
+    return build_library(paper_rewards("i-shape"))
+
+
+def _rotations(lib, names):
+    """The primitives of one circuit, by their state tuples."""
+    return {p.states: p for p in lib.primitives if p.states in names}
+
+
+def test_the_blend_weighs_the_learned_cycle_as_prior_cycles():
+    """Exactly so from the circuit's smallest state, the frame the blend is kept in (the
+    other starting states get it by conjugation, below)."""
+    lib = _lib()
+    model = CycleModel(lib)
+    prim = next(p for p in lib.primitives if p.states == ("01", "10", "11"))
+    learned = prim.per_cycle
+    truth = learned + np.array([-3.0, 1.0, 2.0])
+    start = np.array([5.0, -2.0, 30.0])
+    end = compose(start, power(truth, 4))
+    got = model.observe(prim, start, end, 4)
+    assert got == pytest.approx(truth, abs=1e-9)
+    want = (PRIOR_CYCLES * learned + 4 * truth) / (PRIOR_CYCLES + 4)
+    assert model.blend(prim) == pytest.approx(want, abs=1e-9)
+    m, n = model.measured(prim)
+    assert n == 4 and m == pytest.approx(truth, abs=1e-9)
+
+
+def test_a_cycle_measured_from_one_state_corrects_the_others_by_conjugation():
+    lib = _lib()
+    model = CycleModel(lib)
+    rots = _rotations(lib, {("10", "11", "01"), ("11", "01", "10"), ("01", "10", "11")})
+    a, b = rots[("10", "11", "01")], rots[("11", "01", "10")]
+    truth_a = a.per_cycle + np.array([2.0, -1.0, 3.0])
+    model.observe(a, np.zeros(3), power(truth_a, 3), 3)
+    # b starts one learned transition (10 -> 11) into a's cycle
+    p = np.asarray(a.steps[0].d)
+    blend_a = model.blend(a)
+    assert model.blend(b) == pytest.approx(compose(compose(inverse(p), blend_a), p), abs=1e-9)
+    # and it is the same circuit: measuring b moves a's blend too
+    before = model.blend(a).copy()
+    model.observe(b, np.zeros(3), power(b.per_cycle, 5), 5)
+    assert not np.allclose(model.blend(a), before)
+
+
+def test_the_library_is_rebuilt_only_when_a_blend_moves():
+    lib = _lib()
+    model = CycleModel(lib)
+    assert model.library() is lib  # nothing measured
+    prim = next(p for p in lib.primitives if p.states == ("10", "11", "01"))
+    model.observe(prim, np.zeros(3), power(prim.per_cycle + [0, 0, 3.0], 2), 2)
+    new = model.library()
+    assert new is not lib and new.cache == {}
+    got = {p.states: p for p in new.primitives}
+    for p in lib.primitives:
+        q = got[p.states]
+        assert q.per_cycle == pytest.approx(model.blend(p), abs=1e-9)
+        # only the cycle's last transition carries the correction; switches keep theirs
+        assert [s.d for s in q.steps[:-1]] == [s.d for s in p.steps[:-1]]
+    assert new.steps is lib.steps
+    # a measurement that is what the blend already says moves nothing: the same library
+    model.observe(prim, np.zeros(3), power(model.blend(prim), 1), 1)
+    assert model.library() is new
+
+
+def test_a_turn_beyond_half_a_circle_is_measured_from_the_unwrapped_turn():
+    lib = _lib()
+    model = CycleModel(lib)
+    hop = next(p for p in lib.primitives if p.states == ("00", "11"))
+    truth = np.array([1.0, -0.5, 33.0])
+    end = compose(np.zeros(3), power(truth, 8))  # 264 degrees: wrapped, -96
+    assert model.observe(hop, np.zeros(3), end, 8, turn=264.0) == pytest.approx(truth,
+                                                                              abs=1e-9)
+
+
+# ------------------------------------------------------------------ the closed loop
+SLOW = {  # the paper's I-shape, its inching strokes 2 mm short of what was learned
+    ("01", "10"): (1, 0, 0), ("01", "11"): (-8, 1, 0), ("10", "01"): (-1, 0, 0),
+    ("10", "11"): (6, -1, 0), ("11", "01"): (6, -1, 0), ("11", "10"): (-8, 1, 0),
+    ("00", "11"): (0, 0, 15), ("11", "00"): (0, 0, 15),
+}
+
+
+def _run(adapt: bool):
+    from host.navigate.executor import RunLog, navigate
+    from tests.learning.fakes import FakeDevice, FakePose
+
+    dev = FakeDevice(table=SLOW)
+    dev.set_state("00")
+    log = RunLog(None)
+    out = navigate(dev, FakePose(dev), _lib(), Arena(), np.array([300.0, 0.0, 0.0]),
+                   Settings(tolerance=(6.0, 10.0), lattice=(10.0, 10.0)), log,
+                   max_segments=20, adapt=adapt)
+    segs = [r for r in log.records if r["kind"] == "segment"]
+    return out, segs
+
+
+def _inch_misses(segs):
+    """(cycles, measured cycles of the inching circuit before, miss in mm) of every segment
+    that ran the inching circuit 10 -> 11 -> 01 (from any of its states)."""
+    inch = {("10", "11", "01"), ("11", "01", "10"), ("01", "10", "11")}
+    out, before = [], 0
+    for s in segs:
+        if tuple(s["gait"]) in inch and s["cycles_done"]:
+            miss = float(np.hypot(*(np.asarray(s["end"]) - s["predicted_end"])[:2]))
+            out.append((s["cycles_done"], before, miss))
+            before += s["cycles_done"]
+    return out
+
+
+def test_the_measured_cycles_make_the_next_segment_land_where_predicted():
+    """Each inching stroke 10 -> 11 and 11 -> 01 is 2 mm short of the learned 8: a cycle
+    runs 13 mm, not 17. With the measured cycles a segment after n measured cycles misses
+    by 4 mm x PRIOR_CYCLES / (PRIOR_CYCLES + n) per cycle (the blend, to within the
+    library's REBUILD_MM); without, by 4 mm
+    per cycle every time."""
+    out, segs = _run(adapt=True)
+    assert out.arrived and out.segments <= 10
+    inch = next(g for g in out.gaits if tuple(g["gait"]) == ("01", "10", "11"))
+    assert inch["measured"] == pytest.approx([13.0, -2.0, 0.0], abs=1e-6)
+    runs = _inch_misses(segs)
+    assert len(runs) >= 2 and runs[-1][1] >= 2
+    for k, n, miss in runs:
+        # the planner's library follows the blend to within REBUILD_MM a cycle
+        blend = k * 4.0 * PRIOR_CYCLES / (PRIOR_CYCLES + n)
+        assert blend - 1e-6 <= miss <= blend + k * REBUILD_MM + 1e-6, (k, n, miss)
+
+    base, base_segs = _run(adapt=False)  # it stops 4 mm short a cycle, again and again
+    assert not base.arrived and base.gaits == []
+    base_runs = _inch_misses(base_segs)
+    assert len(base_runs) >= 10
+    for k, _n, miss in base_runs:
+        assert miss == pytest.approx(4.0 * k, abs=1e-6)
+
+
+def test_relative_and_compose_agree_with_the_measurement_frame():
+    """The executor measures a segment as relative(start, end): the robot frame at the
+    start, the frame the rewards file's displacements are in (DESIGN.md)."""
+    p0, d = np.array([10.0, 20.0, 75.0]), np.array([3.0, -1.0, 4.0])
+    assert relative(p0, compose(p0, d)) == pytest.approx(d, abs=1e-9)
