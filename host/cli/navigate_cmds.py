@@ -36,12 +36,13 @@ on the (x, y, heading, state) lattice (--lattice) and keeps the 135 x 60 mm foot
 obstacle, as the robot runs it: the moves composed from the exact start (a move ends in
 a lattice cell; the plan is repaired where that drift matters, and says so with a warning
 and "exact": false in --json where no repair holds). On the device it replans from the
-measured pose after every segment, and at once when a cycle ends more than --replan-sigma
-sigmas from the prediction; each replan predicts a gait's cycle from the cycles of it the
-robot has run (the learned cycle counting as 2 of them; --no-adapt: the learned file
-alone), and the report lists each gait's learned and measured cycle. A long search
-reports on stderr, every 2,000 nodes, how many it expanded and the least lattice cost
-(the moves' cost plus the lattice's snap charges) a plan can still have."""
+measured pose after every segment, keeping the rest of the last plan unless the new one is
+cheaper, and at once when a cycle ends more than --replan-sigma sigmas from the
+prediction. Each replan predicts a gait's cycle from the cycles of it the robot has run
+(the learned cycle counts as 2 of them; --no-adapt: from the learned file alone), and the
+report lists each gait's learned and measured cycle. A long search reports on stderr,
+every 2,000 nodes, how many it expanded and the least lattice cost (the moves' cost plus
+the lattice's snap charges) a plan can still have."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:

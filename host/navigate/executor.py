@@ -8,6 +8,12 @@ after every cycle; when the measured pose leaves ``k_sigma`` sigmas of the predi
 the next round replans at once, else it replans when the segment ends. It stops when the
 measured pose is within tolerance of the goal, or after ``max_segments`` rounds.
 
+A replan keeps the rest of the last plan (``planner.replay``: composed again from the
+measured pose, its swept paths clear) unless the new plan is cheaper. Made afresh after
+every segment, plans on a coarse lattice could begin, again and again, with a short move
+that puts the robot where the lattice's cells suit the rest: the robot went back and forth
+by a millimetre for 20 segments (tests/navigate/test_adapt.py).
+
 Every segment's cycles are also measured (``host.navigate.adapt.CycleModel``): the next
 plans predict each gait's cycle from the blend of its learned composition and the cycles
 the robot has run of it, since a gait run cycle after cycle does not always do what its
@@ -33,11 +39,12 @@ import numpy as np
 from host.errors import DeviceError, ManducaError
 from host.navigate.adapt import CycleModel
 from host.navigate.arena import Arena
-from host.navigate.planner import Plan, Segment, Settings, plan
+from host.navigate.planner import Plan, Segment, Settings, plan, replay
 from host.navigate.poses import compose, error, power, relative, wrap
 from host.navigate.primitives import Library, sigma
 
 DEFAULT_MAX_SEGMENTS = 40
+KEEP_TOL = 1e-6  # the rest of the last plan is kept unless a replan is cheaper than this
 LOG_NAME = "navigate.jsonl"
 
 
@@ -110,6 +117,7 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
     last_t = first[3]
     reason = "start"
     model = CycleModel(lib) if adapt else None
+    rest: list[Segment] = []  # the last plan after the segment being run
     try:
         for n in range(max_segments + 1):
             p = out.final
@@ -120,16 +128,22 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
                 break
             if n == max_segments:
                 break
-            pl = plan(model.library() if model else lib, arena, p, state, goal, st,
-                      exact="first")
+            lib_now = model.library() if model else lib
+            pl = plan(lib_now, arena, p, state, goal, st, exact="first")
+            kept = replay(lib_now, arena, p, state, goal, rest, st) if rest else None
+            if kept is not None and kept.cost <= pl.cost * (1.0 + KEEP_TOL):
+                pl, reason = kept, f"{reason}, the rest of the last plan kept"
             out.plans.append(pl)
             log("plan", n=n, reason=reason, plan=pl.to_json())
+            rest = pl.segments[1:]
             seg = pl.segments[0]
             p_end, state, deviated = _run_segment(dev, pose_src, lib, seg, p, st, log, n,
                                                   settle_s, out, model)
             out.segments += 1
             out.final, last_t = p_end[:3], p_end[3]
             reason = "deviation" if deviated else "segment end"
+            if deviated:
+                rest = []
             out.replans_on_deviation += int(deviated)
     except BaseException as e:
         with contextlib.suppress(Exception):

@@ -69,7 +69,7 @@ from __future__ import annotations
 import heapq
 import math
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -452,6 +452,39 @@ def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
     _check_capable(lib, arena, start, goal, st, area)
     moves, cost, expanded = _astar(lat, start, start_state, progress)
     return _exact(lat, start, start_state, moves, cost, expanded, progress, exact == "first")
+
+
+def replay(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
+           segments: list[Segment], st: Settings) -> Plan | None:
+    """``segments`` (the rest of an earlier plan) composed from the exact ``start`` with
+    ``lib``'s primitives of the same gaits, as a plan, when it can still be run: its first
+    move starts in ``start_state`` and every segment's swept path keeps k sigma of its
+    predicted uncertainty from the obstacles (the exact test, as ``Lattice.clear_move``).
+    Its end may miss the goal, as the later segments of a plan made exact only in its
+    first segment may (``plan(..., exact="first")``); ``exact`` says whether it reaches.
+    Else None."""
+    if not segments or segments[0].move.state != start_state:
+        return None
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    prims = {p.states: p for p in lib.primitives}
+    segs, pose = [], start
+    for seg in segments:
+        m = seg.move
+        prim = prims.get(m.primitive.states)
+        if prim is None:
+            return None
+        move = Move(m.state, prim, m.cycles, lib.switch(m.state, prim.start))
+        if not arena.empty:
+            f = _family(lib, m.state, prim, replace(st, cycles=(m.cycles,)))
+            keep = np.maximum(f.margins - st.clearance, 0.0)
+            if not arena.clear(compose(pose, f.samples), keep).all():
+                return None
+        pose = compose(pose, move.displacement)
+        pose[2] = wrap(pose[2])
+        segs.append(Segment(move, pose, seg.lattice_start))
+    d, a = error(pose, goal)
+    return Plan(start, start_state, goal, segs, 0.0, lib.unit, 0, list(lib.states),
+                exact=bool(d <= st.tolerance[0] and a <= st.tolerance[1]))
 
 
 def search_area(arena: Arena, start: np.ndarray, goal: np.ndarray

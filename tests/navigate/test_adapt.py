@@ -179,3 +179,82 @@ def test_relative_and_compose_agree_with_the_measurement_frame():
     start, the frame the rewards file's displacements are in (DESIGN.md)."""
     p0, d = np.array([10.0, 20.0, 75.0]), np.array([3.0, -1.0, 4.0])
     assert relative(p0, compose(p0, d)) == pytest.approx(d, abs=1e-9)
+
+
+# ------------------------------------------------------------------ keeping the last plan
+DRIFT = {  # the paper's I-shape whose inching strokes also turn it 1 degree anticlockwise
+    **SLOW, ("10", "11"): (8, -1, 1), ("11", "01"): (8, -1, 1),
+}
+
+
+def _drift_rewards():
+    r = paper_rewards("i-shape")
+    states = list(r.states)
+    for (a, b), d in DRIFT.items():
+        for ax, v in zip(("Tx", "Ty", "Ttheta"), d, strict=True):
+            r.T[ax][states.index(a), states.index(b)] = v
+    return r
+
+
+def test_the_loop_keeps_the_rest_of_its_plan_instead_of_dithering(monkeypatch):
+    """A robot that does what its file says (no noise, no mismatch), to (200, 0, 10) within
+    6 mm on a 10 mm lattice. Made again after every segment, the plan began with a
+    one-cycle move that puts the robot where the lattice's cells suit the rest, and the
+    next plan, from there, with another: the robot went 1 mm forth and back for 20
+    segments. Keeping the rest of the last plan when a new one is no cheaper, it
+    arrives."""
+    import host.navigate.executor as ex
+    from tests.learning.fakes import FakeDevice, FakePose
+
+    def run():
+        dev = FakeDevice(table=DRIFT)
+        dev.set_state("00")
+        log = ex.RunLog(None)
+        out = ex.navigate(dev, FakePose(dev), build_library(_drift_rewards()), Arena(),
+                          np.array([200.0, 0.0, 10.0]),
+                          Settings(tolerance=(6.0, 10.0), lattice=(10.0, 10.0)), log,
+                          max_segments=20)
+        return out, [r for r in log.records if r["kind"] == "segment"], \
+            [r for r in log.records if r["kind"] == "plan"]
+
+    out, _segs, plans = run()
+    assert out.arrived and out.segments <= 10
+    assert any("kept" in p["reason"] for p in plans)
+
+    monkeypatch.setattr(ex, "replay", lambda *a, **k: None)  # every plan made anew
+    out, segs, _ = run()
+    assert not out.arrived
+    ends = np.array([s["end"] for s in segs[-10:]])
+    assert np.ptp(ends[:, 0]) < 3.0 and np.ptp(ends[:, 1]) < 3.0  # going nowhere
+
+
+def test_replay_composes_the_rest_from_where_the_robot_is():
+    from host.navigate import plan
+    from host.navigate.arena import arena_from_dict
+    from host.navigate.planner import replay
+
+    lib = build_library(paper_rewards("i-shape"))
+    st = Settings(tolerance=(10.0, 10.0), lattice=(10.0, 10.0))
+    goal = np.array([300.0, 150.0, 90.0])
+    p = plan(lib, Arena(), np.zeros(3), 0, goal, st)
+    assert len(p.segments) >= 2
+    first = p.segments[0]
+    rest = replay(lib, Arena(), first.predicted, first.move.primitive.start, goal,
+                  p.segments[1:], st)
+    assert rest is not None and rest.exact
+    for a, b in zip(rest.segments, p.segments[1:], strict=True):
+        assert a.predicted == pytest.approx(b.predicted, abs=1e-6)
+        assert a.move.cycles == b.move.cycles
+    assert rest.cost == pytest.approx(p.cost - first.move.cost)
+    # from another state it cannot run; from a pose 40 mm off it ends off the goal
+    other = (first.move.primitive.start + 1) % 4
+    assert replay(lib, Arena(), first.predicted, other, goal, p.segments[1:], st) is None
+    off = compose(first.predicted, np.array([0.0, 40.0, 0.0]))
+    moved = replay(lib, Arena(), off, first.move.primitive.start, goal, p.segments[1:], st)
+    assert moved is not None and not moved.exact
+    # and across an obstacle on its way it is not run at all
+    mid = rest.segments[0].predicted
+    arena = arena_from_dict({"obstacles": [{"circle": {"x": float(mid[0]),
+                                                       "y": float(mid[1]), "r": 30.0}}]})
+    assert replay(lib, arena, first.predicted, first.move.primitive.start, goal,
+                  p.segments[1:], st) is None
