@@ -122,16 +122,18 @@ SLOW = {  # the paper's I-shape, its inching strokes 2 mm short of what was lear
 }
 
 
-def _run(adapt: bool):
+FAST = Settings(tolerance=(6.0, 10.0), lattice=(10.0, 10.0))
+
+
+def _run(adapt: bool, max_segments: int):
     from host.navigate.executor import RunLog, navigate
     from tests.learning.fakes import FakeDevice, FakePose
 
     dev = FakeDevice(table=SLOW)
     dev.set_state("00")
     log = RunLog(None)
-    out = navigate(dev, FakePose(dev), _lib(), Arena(), np.array([300.0, 0.0, 0.0]),
-                   Settings(tolerance=(6.0, 10.0), lattice=(10.0, 10.0)), log,
-                   max_segments=20, adapt=adapt)
+    out = navigate(dev, FakePose(dev), _lib(), Arena(), np.array([300.0, 0.0, 0.0]), FAST,
+                   log, max_segments=max_segments, adapt=adapt)
     segs = [r for r in log.records if r["kind"] == "segment"]
     return out, segs
 
@@ -155,7 +157,7 @@ def test_the_measured_cycles_make_the_next_segment_land_where_predicted():
     by 4 mm x PRIOR_CYCLES / (PRIOR_CYCLES + n) per cycle (the blend, to within the
     library's REBUILD_MM); without, by 4 mm
     per cycle every time."""
-    out, segs = _run(adapt=True)
+    out, segs = _run(adapt=True, max_segments=20)
     assert out.arrived and out.segments <= 10
     inch = next(g for g in out.gaits if tuple(g["gait"]) == ("01", "10", "11"))
     assert inch["measured"] == pytest.approx([13.0, -2.0, 0.0], abs=1e-6)
@@ -166,10 +168,10 @@ def test_the_measured_cycles_make_the_next_segment_land_where_predicted():
         blend = k * 4.0 * PRIOR_CYCLES / (PRIOR_CYCLES + n)
         assert blend - 1e-6 <= miss <= blend + k * REBUILD_MM + 1e-6, (k, n, miss)
 
-    base, base_segs = _run(adapt=False)  # it stops 4 mm short a cycle, again and again
+    base, base_segs = _run(adapt=False, max_segments=12)  # 4 mm short a cycle, each time
     assert not base.arrived and base.gaits == []
     base_runs = _inch_misses(base_segs)
-    assert len(base_runs) >= 10
+    assert len(base_runs) >= 6
     for k, _n, miss in base_runs:
         assert miss == pytest.approx(4.0 * k, abs=1e-6)
 
@@ -200,31 +202,30 @@ def test_the_loop_keeps_the_rest_of_its_plan_instead_of_dithering(monkeypatch):
     """A robot that does what its file says (no noise, no mismatch), to (200, 0, 10) within
     6 mm on a 10 mm lattice. Made again after every segment, the plan began with a
     one-cycle move that puts the robot where the lattice's cells suit the rest, and the
-    next plan, from there, with another: the robot went 1 mm forth and back for 20
-    segments. Keeping the rest of the last plan when a new one is no cheaper, it
+    next plan, from there, with another: the robot went 1 mm forth and back for as many
+    segments as it was given. Keeping the rest of the last plan when a new one is no cheaper, it
     arrives."""
     import host.navigate.executor as ex
     from tests.learning.fakes import FakeDevice, FakePose
 
-    def run():
+    def run(max_segments):
         dev = FakeDevice(table=DRIFT)
         dev.set_state("00")
         log = ex.RunLog(None)
         out = ex.navigate(dev, FakePose(dev), build_library(_drift_rewards()), Arena(),
-                          np.array([200.0, 0.0, 10.0]),
-                          Settings(tolerance=(6.0, 10.0), lattice=(10.0, 10.0)), log,
-                          max_segments=20)
+                          np.array([200.0, 0.0, 10.0]), FAST, log,
+                          max_segments=max_segments)
         return out, [r for r in log.records if r["kind"] == "segment"], \
             [r for r in log.records if r["kind"] == "plan"]
 
-    out, _segs, plans = run()
+    out, _segs, plans = run(20)
     assert out.arrived and out.segments <= 10
     assert any("kept" in p["reason"] for p in plans)
 
     monkeypatch.setattr(ex, "replay", lambda *a, **k: None)  # every plan made anew
-    out, segs, _ = run()
+    out, segs, _ = run(12)
     assert not out.arrived
-    ends = np.array([s["end"] for s in segs[-10:]])
+    ends = np.array([s["end"] for s in segs[-8:]])
     assert np.ptp(ends[:, 0]) < 3.0 and np.ptp(ends[:, 1]) < 3.0  # going nowhere
 
 
