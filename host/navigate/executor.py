@@ -93,6 +93,8 @@ class Outcome:
     device_s: float = 0.0  # device time from the first pose to the last (planning included)
     moving_s: float = 0.0  # the transitions' own durations, as the device reported them
     gaits: list[dict[str, Any]] = field(default_factory=list)  # CycleModel.report() at the end
+    overshoot: float = 0.0  # degrees the heading ended past the goal's, on the side the
+    #                         robot cannot turn back from (0: it can, or it did not)
 
 
 def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarray,
@@ -153,6 +155,9 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
         raise
     out.device_s = float(last_t - first[3])  # the pose source's device clock
     out.gaits = model.report() if model else []
+    if not out.arrived:
+        out.overshoot = overshoot(model.library() if model else lib, out.final, goal,
+                                  st.tolerance[1])
     log("end", arrived=out.arrived, final=out.final, error=list(out.error),
         segments=out.segments, replans_on_deviation=out.replans_on_deviation,
         device_s=out.device_s, moving_s=out.moving_s, gaits=out.gaits)
@@ -240,8 +245,36 @@ def _deviates(now: np.ndarray, pred: np.ndarray, base: np.ndarray, prim: Any, cy
     return bool(d > st.k_sigma * float(sxy) or a > st.k_sigma * float(sth))
 
 
+ONE_WAY = 0.1  # a robot turns one way only when its fastest turn back is under this share
+
+
+def turns_one_way(lib: Library) -> int:
+    """+1 when the robot turns anticlockwise only (its fastest clockwise turn per unit of
+    cost is under ONE_WAY of its fastest anticlockwise one), -1 clockwise only, else 0."""
+    rate = np.array([p.per_cycle[2] / p.cost for p in lib.primitives])
+    up, down = max(float(rate.max()), 0.0), max(float(-rate.min()), 0.0)
+    if up > 0 and down < ONE_WAY * up:
+        return 1
+    if down > 0 and up < ONE_WAY * down:
+        return -1
+    return 0
+
+
+def overshoot(lib: Library, final: np.ndarray, goal: np.ndarray, tol_deg: float) -> float:
+    """How far (degrees) the heading ``final`` is past the goal's beyond the tolerance, on
+    the side a robot that turns one way only cannot come back from; 0 otherwise."""
+    way = turns_one_way(lib)
+    past = float(wrap(final[2] - goal[2])) * way
+    return past if way and past > tol_deg else 0.0
+
+
 def check_reached(out: Outcome) -> None:
-    if not out.arrived:
-        raise ManducaError(f"did not arrive: {out.segments} segments ended "
-                           f"{out.error[0]:.1f} mm and {out.error[1]:.1f} deg from the goal",
-                           "raise --max-segments, or relax --tolerance")
+    if out.arrived:
+        return
+    hint = "raise --max-segments, or relax --tolerance"
+    if out.overshoot > 0:
+        hint = (f"the heading ended {out.overshoot:.0f} deg past the goal's, and no gait "
+                "turns this robot back: getting there again takes a full circle, so raise "
+                "--max-segments, or relax --tolerance's degrees")
+    raise ManducaError(f"did not arrive: {out.segments} segments ended "
+                       f"{out.error[0]:.1f} mm and {out.error[1]:.1f} deg from the goal", hint)

@@ -259,3 +259,28 @@ def test_replay_composes_the_rest_from_where_the_robot_is():
                                                        "y": float(mid[1]), "r": 30.0}}]})
     assert replay(lib, arena, first.predicted, first.move.primitive.start, goal,
                   p.segments[1:], st) is None
+
+
+def test_a_run_that_overshoots_a_one_way_robots_heading_says_so():
+    from host.errors import ManducaError
+    from host.navigate.executor import Outcome, check_reached, overshoot, turns_one_way
+
+    lib = build_library(paper_rewards("i-shape"))
+    assert turns_one_way(lib) == 1  # its hop turns it anticlockwise; nothing turns it back
+    assert turns_one_way(build_library(paper_rewards("simple-s"))) == -1
+    both = paper_rewards("i-shape")
+    both.T["Ttheta"][1, 2] = both.T["Ttheta"][2, 1] = -6.0  # 01 <-> 10 turns it back
+    assert turns_one_way(build_library(both)) == 0
+    goal = np.array([300.0, 150.0, 90.0])
+    assert overshoot(lib, np.array([300.0, 150.0, 124.0]), goal, 10.0) == pytest.approx(34.0)
+    assert overshoot(lib, np.array([300.0, 150.0, 60.0]), goal, 10.0) == 0.0  # it can turn on
+    assert overshoot(lib, np.array([300.0, 150.0, 99.0]), goal, 10.0) == 0.0  # inside
+    out = Outcome(False, np.array([300.0, 150.0, 124.0]), (2.0, 34.0), segments=40,
+                  overshoot=34.0)
+    with pytest.raises(ManducaError) as e:
+        check_reached(out)
+    assert "34 deg past the goal's" in e.value.hint and "full circle" in e.value.hint
+    out.overshoot = 0.0
+    with pytest.raises(ManducaError) as e:
+        check_reached(out)
+    assert e.value.hint == "raise --max-segments, or relax --tolerance"
