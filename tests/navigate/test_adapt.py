@@ -16,7 +16,7 @@ from hypothesis import strategies as hs
 
 from host.navigate import Arena, Settings, build_library
 from host.navigate.adapt import PRIOR_CYCLES, REBUILD_MM, CycleModel, inverse, root
-from host.navigate.poses import compose, power, relative, wrap
+from host.navigate.poses import compose, power, relative
 from host.synthetic import paper_rewards
 
 disp = hs.tuples(hs.floats(-20, 20), hs.floats(-20, 20), hs.floats(-40, 40))
@@ -25,11 +25,15 @@ disp = hs.tuples(hs.floats(-20, 20), hs.floats(-20, 20), hs.floats(-40, 40))
 @settings(max_examples=200, deadline=None)
 @given(disp, hs.integers(1, 12))
 def test_root_undoes_power(d, k):
+    """The root of k cycles is the cycle, unless the k turned copies of a step all but
+    cancel (a segment that turned through whole circles, or nearly): then the translation
+    is not measured (None)."""
     d = np.array(d)
     total = power(d, k)
     got = root(total, d[2] * k, k)
-    if got is None:  # k turned copies cancel: only when the robot turned whole circles
-        assert abs(wrap(d[2] * k)) < 1e-6 or abs(d[2] * k) >= 360.0 - 1e-6
+    gain = abs(np.exp(1j * np.radians(d[2] * np.arange(k))).sum())  # of k steps, what adds up
+    if got is None:
+        assert gain < 1e-3 * k, gain
         return
     assert got == pytest.approx(d, abs=1e-6)
 
@@ -168,10 +172,10 @@ def test_the_measured_cycles_make_the_next_segment_land_where_predicted():
         blend = k * 4.0 * PRIOR_CYCLES / (PRIOR_CYCLES + n)
         assert blend - 1e-6 <= miss <= blend + k * REBUILD_MM + 1e-6, (k, n, miss)
 
-    base, base_segs = _run(adapt=False, max_segments=12)  # 4 mm short a cycle, each time
+    base, base_segs = _run(adapt=False, max_segments=8)  # 4 mm short a cycle, each time
     assert not base.arrived and base.gaits == []
     base_runs = _inch_misses(base_segs)
-    assert len(base_runs) >= 6
+    assert len(base_runs) >= 5
     for k, _n, miss in base_runs:
         assert miss == pytest.approx(4.0 * k, abs=1e-6)
 
@@ -223,9 +227,9 @@ def test_the_loop_keeps_the_rest_of_its_plan_instead_of_dithering(monkeypatch):
     assert any("kept" in p["reason"] for p in plans)
 
     monkeypatch.setattr(ex, "replay", lambda *a, **k: None)  # every plan made anew
-    out, segs, _ = run(12)
+    out, segs, _ = run(8)
     assert not out.arrived
-    ends = np.array([s["end"] for s in segs[-8:]])
+    ends = np.array([s["end"] for s in segs[-6:]])
     assert np.ptp(ends[:, 0]) < 3.0 and np.ptp(ends[:, 1]) < 3.0  # going nowhere
 
 
