@@ -218,7 +218,7 @@ def test_the_loop_keeps_the_rest_of_its_plan_instead_of_dithering(monkeypatch):
         log = ex.RunLog(None)
         out = ex.navigate(dev, FakePose(dev), build_library(_drift_rewards()), Arena(),
                           np.array([200.0, 0.0, 10.0]), FAST, log,
-                          max_segments=max_segments)
+                          max_segments=max_segments, adapt=False)  # it runs as its file says
         return out, [r for r in log.records if r["kind"] == "segment"], \
             [r for r in log.records if r["kind"] == "plan"]
 
