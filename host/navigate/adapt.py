@@ -32,7 +32,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from host.navigate.poses import compose, relative, wrap
-from host.navigate.primitives import Library, Primitive, Step
+from host.navigate.primitives import Library, Primitive, Step, compose_steps
 
 PRIOR_CYCLES = 2.0  # the learned prediction counts as this many measured cycles
 REBUILD_MM, REBUILD_DEG = 0.2, 0.1  # a blend that moved less keeps the planner's library
@@ -87,9 +87,8 @@ class CycleModel:
         if d is None:
             return None
         c, rot = self._circuit(prim)
-        p = _partial(c.learned, rot)  # the circuit's start -> this primitive's start
-        d0 = compose(compose(p, d), inverse(p))
-        ref = _compose(c.learned) if c.n == 0 else c.sum / c.n
+        d0 = _conjugate(compose_steps(c.learned[:rot]), d)  # as run from the circuit's start
+        ref = compose_steps(c.learned) if c.n == 0 else c.sum / c.n
         d0[2] = ref[2] + wrap(d0[2] - ref[2])  # the same turn, not one 360 degrees off
         c.sum = c.sum + cycles * d0
         c.n += cycles
@@ -101,17 +100,14 @@ class CycleModel:
         c, rot = self._circuit(prim)
         if c.n == 0:
             return None
-        p = _partial(c.learned, rot)
-        return compose(compose(inverse(p), c.sum / c.n), p), c.n
+        return _conjugate(inverse(compose_steps(c.learned[:rot])), c.sum / c.n), c.n
 
     # ---------------------------------------------------------------- predicting
     def blend(self, prim: Primitive) -> np.ndarray:
         """The per-cycle displacement the planner uses for ``prim``."""
         c, rot = self._circuit(prim)
-        learned = _compose(c.learned)
-        b0 = (self.prior * learned + c.sum) / (self.prior + c.n)
-        p = _partial(c.learned, rot)
-        return compose(compose(inverse(p), b0), p)
+        b0 = (self.prior * compose_steps(c.learned) + c.sum) / (self.prior + c.n)
+        return _conjugate(inverse(compose_steps(c.learned[:rot])), b0)
 
     def library(self) -> Library:
         """The library to plan with: the base one until a measurement moves some gait's
@@ -133,7 +129,7 @@ class CycleModel:
             if not c.n:
                 continue
             prim = self._prim_of(c)
-            m, n = self.measured(prim) or (np.zeros(3), 0.0)
+            m, n = self.measured(prim)  # measured: c.n > 0
             out.append({"gait": list(prim.states), "cycles": n,
                         "learned": prim.per_cycle.tolist(), "measured": m.tolist(),
                         "used": self.blend(prim).tolist()})
@@ -163,9 +159,7 @@ class CycleModel:
         if not c.n:
             return prim
         target = self.blend(prim)
-        head = np.zeros(3)
-        for s in prim.steps[:-1]:
-            head = compose(head, np.asarray(s.d))
+        head = compose_steps(prim.steps[:-1])
         last = prim.steps[-1]
         d = relative(head, target)
         d[2] = target[2] - head[2]  # keep the unwrapped turn
@@ -173,16 +167,10 @@ class CycleModel:
         return replace(prim, steps=steps)
 
 
-def _compose(steps: tuple[Step, ...] | list[Step]) -> np.ndarray:
-    p = np.zeros(3)
-    for s in steps:
-        p = compose(p, np.asarray(s.d))
-    return p
-
-
-def _partial(steps: tuple[Step, ...], k: int) -> np.ndarray:
-    """The first k learned transitions of a circuit, composed."""
-    return _compose(steps[:k])
+def _conjugate(p: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """p · d · p⁻¹: a cycle d run from the end of the partial cycle p, seen from its start
+    (with p⁻¹ for p, the other way)."""
+    return compose(compose(p, d), inverse(p))
 
 
 def _moved(a: np.ndarray, b: np.ndarray | None) -> bool:

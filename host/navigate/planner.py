@@ -363,10 +363,7 @@ class Lattice:
         return np.maximum(out, self.progress.h(poses, bins, states, self.goal, self.st.tolerance))
 
     def reaches(self, poses: np.ndarray) -> np.ndarray:
-        poses = np.atleast_2d(poses)
-        d = np.hypot(poses[:, 0] - self.goal[0], poses[:, 1] - self.goal[1])
-        a = np.abs(wrap(poses[:, 2] - self.goal[2]))
-        return (d <= self.st.tolerance[0]) & (a <= self.st.tolerance[1])
+        return _within(self.goal, self.st.tolerance, poses)
 
     def clear_move(self, pose: np.ndarray, s: int, row: int) -> bool:
         """Whether move ``row`` from state ``s`` keeps its margins along its swept path
@@ -376,10 +373,7 @@ class Lattice:
         m = self.moves_of(s)
         f = int(m.fam_of_move[row])
         use = (m.fam_of_sample == f) & (m.tags <= m.ks[row])
-        # the clearance is what the lattice's snaps may take: the exact path keeps the
-        # rest (k sigma of the predicted uncertainty)
-        keep = np.maximum(m.margins[use] - self.st.clearance, 0.0)
-        return bool(self.arena.clear(compose(pose, m.samples[use]), keep).all())
+        return _clear_exact(self.arena, pose, m.samples[use], m.margins[use], self.st)
 
     def expand(self, pose: np.ndarray, s: int
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -411,6 +405,24 @@ class Lattice:
             cells[nodes] = self.poses(keys[nodes])[0]
             costs[nodes] += self.snap_charge(ends[nodes], cells[nodes])
         return rows, costs, keys, cells
+
+
+def _within(goal: np.ndarray, tolerance: tuple[float, float], poses: np.ndarray
+            ) -> np.ndarray:
+    """The goal test: ``poses`` within ``tolerance`` (mm, degrees) of ``goal``."""
+    poses = np.atleast_2d(poses)
+    d = np.hypot(poses[:, 0] - goal[0], poses[:, 1] - goal[1])
+    a = np.abs(wrap(poses[:, 2] - goal[2]))
+    return (d <= tolerance[0]) & (a <= tolerance[1])
+
+
+def _clear_exact(arena: Arena, pose: np.ndarray, samples: np.ndarray, margins: np.ndarray,
+                 st: Settings) -> bool:
+    """Whether the footprint at ``samples`` (local poses) composed from the exact ``pose``
+    keeps its lattice ``margins`` less the clearance: the clearance is what the lattice's
+    snaps may take, the exact path keeps the rest (k sigma of the predicted uncertainty)."""
+    keep = np.maximum(margins - st.clearance, 0.0)
+    return bool(arena.clear(compose(pose, samples), keep).all())
 
 
 def rate_facets(rates: np.ndarray) -> np.ndarray:
@@ -476,15 +488,13 @@ def replay(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
         move = Move(m.state, prim, m.cycles, lib.switch(m.state, prim.start))
         if not arena.empty:
             f = _family(lib, m.state, prim, replace(st, cycles=(m.cycles,)))
-            keep = np.maximum(f.margins - st.clearance, 0.0)
-            if not arena.clear(compose(pose, f.samples), keep).all():
+            if not _clear_exact(arena, pose, f.samples, f.margins, st):
                 return None
         pose = compose(pose, move.displacement)
         pose[2] = wrap(pose[2])
         segs.append(Segment(move, pose, seg.lattice_start))
-    d, a = error(pose, goal)
     return Plan(start, start_state, goal, segs, 0.0, lib.unit, 0, list(lib.states),
-                exact=bool(d <= st.tolerance[0] and a <= st.tolerance[1]))
+                exact=bool(_within(goal, st.tolerance, pose)[0]))
 
 
 def search_area(arena: Arena, start: np.ndarray, goal: np.ndarray

@@ -63,7 +63,7 @@ class Primitive:
 
     @property
     def per_cycle(self) -> np.ndarray:
-        return _compose_steps(self.steps)
+        return compose_steps(self.steps)
 
     @property
     def cost(self) -> float:
@@ -148,7 +148,8 @@ def _t3(a: np.ndarray) -> tuple[float, float, float]:
     return float(a[0]), float(a[1]), float(a[2])
 
 
-def _compose_steps(steps: tuple[Step, ...] | list[Step]) -> np.ndarray:
+def compose_steps(steps: tuple[Step, ...] | list[Step]) -> np.ndarray:
+    """The transitions' learned means composed in SE(2), from the origin."""
     p = np.zeros(3)
     for s in steps:
         p = compose(p, np.asarray(s.d))
