@@ -42,7 +42,9 @@ prediction. Each replan predicts a gait's cycle from the cycles of it the robot 
 (the learned cycle counts as 2 of them; --no-adapt: from the learned file alone), and the
 report lists each gait's learned and measured cycle. A long search reports on stderr,
 every 2,000 nodes, how many it expanded and the least lattice cost (the moves' cost plus
-the lattice's snap charges) a plan can still have."""
+the lattice's snap charges) a plan can still have. Around obstacles that force a turn away
+and back the cheapest plan can take minutes to find: --weight 1.25 finds one at most 1.25
+times as costly, usually in a small fraction of the time (every replan too)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -80,6 +82,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="lattice cell and heading bin (5,5)")
     p.add_argument("--max-nodes", type=int, default=200_000,
                    help="bound on the lattice nodes the search expands (200000)")
+    p.add_argument("--weight", type=float, default=1.0,
+                   help="A* weight: 1 plans the lattice's cheapest path; W > 1 (e.g. 1.25) "
+                   "plans far faster around obstacles, at most W times as costly (1)")
     p.add_argument("--max-segments", type=int, default=40,
                    help="on the device: segments (replans) before giving up (40)")
     p.add_argument("--no-adapt", action="store_true",
@@ -120,13 +125,16 @@ def _settings(args: argparse.Namespace) -> Any:
             raise UsageError(f"{flag} {v}: give a number in (0, 1000]" if flag ==
                              "--replan-sigma" else f"{flag} {v}: give 0..1000 mm",
                              f"e.g. {flag} {3 if flag == '--replan-sigma' else 5}")
+    if not (math.isfinite(args.weight) and 1.0 <= args.weight <= 10.0):
+        raise UsageError(f"--weight {args.weight}: give 1..10 (1 = the cheapest plan)",
+                         "e.g. --weight 1.25")
     for flag, v, hi in (("--top", args.top, 20), ("--max-nodes", args.max_nodes, 10**8),
                         ("--max-segments", args.max_segments, 10**4)):
         if not 1 <= v <= hi:
             raise UsageError(f"{flag} {v}: give 1..{hi}", f"leave {flag} out for the default")
     return Settings(tolerance=(tol[0], tol[1]), lattice=(lat[0], lat[1]),
                     k_sigma=args.replan_sigma, clearance=args.clearance,
-                    max_nodes=args.max_nodes)
+                    max_nodes=args.max_nodes, weight=args.weight)
 
 
 def run_navigate(args: argparse.Namespace) -> int:
@@ -189,8 +197,9 @@ def _progress(lib: Any, t0: float) -> Any:
 
     def report(nodes: int, bound: float) -> None:
         end = "\r" if sys.stderr.isatty() else "\n"
-        print(f"planning: {nodes:,} nodes in {time.monotonic() - t0:.0f} s, lattice cost "
-              f">= {describe_cost(lib.unit, bound)} (moves and snap charges)", end=end,
+        low = f", lattice cost >= {describe_cost(lib.unit, bound)} (moves and snap charges)" \
+            if math.isfinite(bound) else " (weighted: no lower bound)"
+        print(f"planning: {nodes:,} nodes in {time.monotonic() - t0:.0f} s{low}", end=end,
               file=sys.stderr, flush=True)
     return report
 

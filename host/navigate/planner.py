@@ -23,8 +23,10 @@ the lattice (tests/navigate/test_planner.py checks it against a brute-force sear
 checks h(u) <= c(u, v) + h(v) on random moves).
 
 The footprint check along a move first asks ``Arena.field``'s distance grids, which
-decide most samples with the same answer as ``Arena.clear``; only the others get the
-exact test.
+decide most samples with the same answer as ``Arena.clear`` (whole blocks of a move's
+samples at once, ``_Blocks``, where the field puts the block far from everything); only
+the others get the exact test. It goes through the cycles in ranges (``PASSES``) and
+leaves out the samples past a family's first collision, which decide no move.
 
 The plan is then made exact. Every move after the first starts from a cell's centre, so
 the composition of the moves from the exact start (what the robot is predicted to do)
@@ -62,6 +64,15 @@ and goal grown by ``PAD_MM``) and by ``max_nodes`` expansions. An unreachable go
 ``Unreachable`` with its reason: no gait turns (or moves) the robot, the inscribed disk of
 the footprint cannot get from start to goal (an obstacle closes the way), the lattice was
 searched to its end, or the bound was reached.
+
+A weighted search (``Settings.weight`` w > 1, ``--weight``) orders the open nodes by
+g + w·h. With h consistent and no node expanded twice, the plan it finds costs at most w
+times the lattice's optimum (Likhachev, Gordon and Thrun, "ARA*", NIPS 2003: the bound
+of one weighted search without re-expansions; tests/navigate/test_planner.py checks it
+against the exhaustive search). Where obstacles force a turn away from the goal and back,
+the optimal search expands every node whose bound is below the optimum, in four
+dimensions; the weighted one follows h further (hil_sim/README.md has the figures).
+The progress report then has no lower bound to give.
 """
 
 from __future__ import annotations
@@ -111,6 +122,7 @@ class Settings:
     clearance: float = DEFAULT_CLEARANCE  # mm, on top of the uncertainty
     max_nodes: int = DEFAULT_MAX_NODES
     cycles: tuple[int, ...] = CYCLES
+    weight: float = 1.0  # A* orders by g + weight * h: cost <= weight * the lattice's optimum
 
 
 @dataclass
@@ -260,6 +272,49 @@ class _StateMoves:
     ks: np.ndarray  # (m,)
     fam_of_move: np.ndarray  # (m,)
     next_state: np.ndarray  # (m,)
+    blocks: _Blocks | None = None
+    passes: list[tuple[int, int]] = field(default_factory=list)  # sample slices, by cycle
+
+
+BLOCK_CYCLES = 4  # cycles of one family's samples bounded by one disk (``_Blocks``)
+# the footprint check goes through a state's samples in these ranges of cycles (the last
+# edges past any CYCLES), and after each range leaves out the families that collided:
+# the samples past a family's first collision decide no move
+PASSES = np.array([-1, 4, 8, 16, 32, 1 << 30])
+
+
+@dataclass
+class _Blocks:
+    """The samples of a state's moves in blocks (one family, the switch or BLOCK_CYCLES
+    cycles of it), each bounded by a disk in the move's frame: a pose moves every sample
+    of a block rigidly, so their centres stay within ``radius`` of the disk's centre's
+    world position, and their footprints within radius + R_CIRC. When the arena's
+    distance field puts that point farther than that plus the block's largest margin from
+    every obstacle and wall, every sample of the block is clear, exactly as
+    ``Arena.clear`` would say, and none needs a test of its own."""
+
+    of_sample: np.ndarray  # (n,) block of each sample
+    centre: np.ndarray  # (b, 3) local poses (heading 0)
+    reach: np.ndarray  # (b,) radius + R_CIRC
+    margin: np.ndarray  # (b,) the block's largest margin
+
+    @staticmethod
+    def of(samples: np.ndarray, margins: np.ndarray, tags: np.ndarray,
+           fam: np.ndarray) -> _Blocks:
+        nb = int(tags.max()) // BLOCK_CYCLES + 2
+        raw = fam * nb + (tags + BLOCK_CYCLES - 1) // BLOCK_CYCLES
+        ids, of = np.unique(raw, return_inverse=True)
+        b = len(ids)
+        lo = np.full((b, 2), np.inf)
+        hi = np.full((b, 2), -np.inf)
+        np.minimum.at(lo, of, samples[:, :2])
+        np.maximum.at(hi, of, samples[:, :2])
+        mid = (lo + hi) / 2
+        rad = np.zeros(b)
+        np.maximum.at(rad, of, np.hypot(*(samples[:, :2] - mid[of]).T))
+        top = np.zeros(b)
+        np.maximum.at(top, of, margins)
+        return _Blocks(of, np.column_stack([mid, np.zeros(b)]), rad + R_CIRC, top)
 
 
 class Lattice:
@@ -310,6 +365,14 @@ class Lattice:
                 np.tile(np.asarray(self.st.cycles), len(fams)),
                 np.repeat(np.arange(len(fams)), nk),
                 np.repeat([f.prim.start for f in fams], nk))
+            m = self._moves[s]
+            order = np.argsort(m.tags, kind="stable")  # the samples by cycle (PASSES)
+            m.samples, m.margins = m.samples[order], m.margins[order]
+            m.tags, m.fam_of_sample = m.tags[order], m.fam_of_sample[order]
+            m.blocks = _Blocks.of(m.samples, m.margins, m.tags, m.fam_of_sample)
+            edges = np.searchsorted(m.tags, PASSES, side="right")
+            m.passes = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)
+                        if b > a]
         return self._moves[s]
 
     def move(self, s: int, row: int) -> Move:
@@ -384,14 +447,24 @@ class Lattice:
         m = self.moves_of(s)
         first_bad = np.full(len(m.fams), 1 << 30)
         if not self.arena.empty:
-            # the grid decides most samples (exactly as Arena.clear would); the rest, up
-            # to each family's first certain collision, get the exact test
-            world = compose(pose, m.samples)
-            ok, bad = self.field.classify(world, m.margins)
-            np.minimum.at(first_bad, m.fam_of_sample[bad], m.tags[bad])
-            todo = np.flatnonzero(~ok & ~bad & (m.tags < first_bad[m.fam_of_sample]))
+            # blocks of samples far from everything are clear at once (_Blocks); the grid
+            # decides most of the others (exactly as Arena.clear would); the rest, up to
+            # each family's first certain collision, get the exact test
+            b = m.blocks
+            far = self.field.lower(compose(pose, b.centre)) - b.reach > b.margin
+            undecided = []
+            for lo, hi in m.passes:
+                fam, tags = m.fam_of_sample[lo:hi], m.tags[lo:hi]
+                idx = lo + np.flatnonzero(~far[b.of_sample[lo:hi]] & (tags < first_bad[fam]))
+                if not len(idx):
+                    continue
+                ok, bad = self.field.classify(compose(pose, m.samples[idx]), m.margins[idx])
+                np.minimum.at(first_bad, m.fam_of_sample[idx[bad]], m.tags[idx[bad]])
+                undecided.append(idx[~ok & ~bad])
+            todo = np.concatenate(undecided) if undecided else np.zeros(0, dtype=np.int64)
+            todo = todo[m.tags[todo] < first_bad[m.fam_of_sample[todo]]]
             if len(todo):
-                hit = todo[~self.arena.clear(world[todo], m.margins[todo])]
+                hit = todo[~self.arena.clear(compose(pose, m.samples[todo]), m.margins[todo])]
                 np.minimum.at(first_bad, m.fam_of_sample[hit], m.tags[hit])
         rows = np.flatnonzero(m.ks < first_bad[m.fam_of_move])
         ends = compose(pose, m.ends[rows])
@@ -453,7 +526,7 @@ def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
     made exact (module docstring): the whole plan (``exact="all"``), or only its first
     segment (``"first"``: the executor runs that one and replans from the measured pose).
     ``progress(nodes expanded, lower bound on the plan's lattice_cost)`` is called every
-    PROGRESS_EVERY expansions."""
+    PROGRESS_EVERY expansions (the bound is NaN in a weighted search)."""
     st = st or Settings()
     start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
     _check_poses(arena, start, goal)
@@ -548,7 +621,8 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int,
     best[root] = 0.0
     goal_g = math.inf
     parent: dict[int, tuple[int, int, int]] = {}  # key -> (parent key, its state, move row)
-    heap: list[tuple[float, float, int]] = [(float(lat.h(start)[0]), 0.0, root)]
+    w = lat.st.weight
+    heap: list[tuple[float, float, int]] = [(w * float(lat.h(start)[0]), 0.0, root)]
     expanded = 0
     while heap:
         f, neg_g, key = heapq.heappop(heap)
@@ -559,11 +633,12 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int,
         closed[key] = True
         expanded += 1
         if progress is not None and expanded % PROGRESS_EVERY == 0:
-            progress(expanded, f)  # f never decreases (h is consistent): a lower bound
+            # with weight 1, f never decreases (h is consistent): a lower bound
+            progress(expanded, f if lat.st.weight == 1.0 else math.nan)
         if expanded > lat.st.max_nodes:
             raise Unreachable(f"the search stopped after {lat.st.max_nodes:,} lattice nodes "
                               "without reaching the goal", "raise --max-nodes, relax "
-                              "--tolerance, or coarsen --lattice")
+                              "--tolerance, coarsen --lattice, or give --weight 1.25")
         pose, s = (start, start_state) if key == root else lat.pose(key)
         rows, costs, keys, cells = lat.expand(pose, s)
         if not len(keys):
@@ -590,7 +665,7 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int,
             else:
                 best[k] = gg
             parent[k] = (key, s, r)
-            heapq.heappush(heap, (gg + hh, -gg, k))
+            heapq.heappush(heap, (gg + w * hh, -gg, k))
     raise Unreachable(f"no sequence of moves ends within {lat.st.tolerance[0]:g} mm and "
                       f"{lat.st.tolerance[1]:g} deg of the goal inside the search area "
                       f"{_fmt(np.array(lat.area))} ({expanded:,} lattice nodes searched): "

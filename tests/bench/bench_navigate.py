@@ -102,8 +102,26 @@ def _plan_figures() -> list[Figure]:
                      f"{p.cost:.0f} transitions, {len(p.segments)} segments, predicted "
                      f"{d:.1f} mm / {ang:.1f} deg off", other))
         figs.append(_before(label, wall, p.expanded))
+        if a is arena:
+            figs.append(_weighted(lib, arena, start, goal, p, wall))
     figs.append(("the footprint's reach", f"{R_CIRC:.1f} mm from its centre", "135 x 60 mm"))
     return figs
+
+
+WEIGHT = 1.25
+
+
+def _weighted(lib, arena: Arena, start: np.ndarray, goal: np.ndarray, best, wall: float
+              ) -> Figure:
+    """The same arena with ``--weight`` WEIGHT, next to the cheapest plan just made."""
+    t0 = time.perf_counter()
+    p = plan(lib, arena, start, 0, goal, Settings(tolerance=(10.0, 10.0),
+                                                   max_nodes=BENCH_NODES, weight=WEIGHT))
+    w = time.perf_counter() - t0
+    return (f"plan, 1 m x 1 m arena, --weight {WEIGHT}",
+            f"{w:.1f} s wall, {p.expanded:,} nodes, {p.cost:.0f} transitions "
+            f"(at most {WEIGHT}x the lattice's cheapest)",
+            f"weight 1: {wall:.1f} s, {best.expanded:,} nodes, {best.cost:.0f} transitions")
 
 
 def _before(label: str, wall: float, nodes: int) -> Figure:

@@ -55,6 +55,8 @@ def test_plan_only_prints_writes_and_plots(capsys, rewards, tmp_path):
     (["--replan-sigma", "0"], ["--replan-sigma"]),
     (["--top", "0"], ["--top"]),
     (["--max-nodes", "0"], ["--max-nodes"]),
+    (["--weight", "0.9"], ["--weight", "1..10"]),
+    (["--weight", "inf"], ["--weight"]),
     (["--start-state", "21"], ["21"]),
     (["--obstacles", "/nonexistent/arena.json"], ["no such file"]),
     (["--goal", "150,75,0", "--obstacles", "ARENA"], ["inside an obstacle"]),

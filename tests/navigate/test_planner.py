@@ -85,6 +85,42 @@ def test_cost_equals_an_exhaustive_search_of_the_lattice(seed, obstacles, goal):
     assert_exact(p, arena, SMALL)
 
 
+@settings(max_examples=25, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 10_000), obstacles=circles, goal=goals,
+       weight=st.sampled_from([1.25, 1.5, 2.0, 4.0]))
+def test_a_weighted_search_costs_at_most_weight_times_the_optimum(seed, obstacles, goal,
+                                                                   weight):
+    lib = build_library(random_rewards(seed=seed, with_durations=seed % 2 == 1), top=1)
+    arena = _circles(obstacles)
+    start = np.zeros(3)
+    if not arena.clear(start, 0.0)[0] or not arena.clear(np.asarray(goal), 0.0)[0]:
+        return
+    s = replace(SMALL, weight=weight)
+    exhaustive = brute_force(_lattice(lib, arena, start, goal, s), start, 0)
+    try:
+        p = plan(lib, arena, start, 0, goal, s)
+    except Unreachable as e:
+        if e.lattice_cost is None:
+            assert exhaustive == math.inf, f"A* said {e.reason}, the lattice has {exhaustive}"
+        else:
+            assert exhaustive - 1e-9 <= e.lattice_cost <= weight * exhaustive + 1e-9
+        return
+    assert exhaustive - 1e-9 <= p.lattice_cost <= weight * exhaustive + 1e-9
+    assert_exact(p, arena, s)
+
+
+def test_a_weighted_search_expands_fewer_nodes_round_an_obstacle():
+    """One circle on the straight way: the I-shape must turn away from the goal and back,
+    which the bound cannot see; the optimal search expands every node below the optimum."""
+    lib = build_library(paper_rewards("i-shape"), top=1)
+    arena = arena_from_dict({"obstacles": [{"circle": {"x": 200, "y": 0, "r": 50}}]})
+    s = Settings(lattice=(20.0, 15.0), cycles=(1, 2, 4, 8))
+    best = plan(lib, arena, np.zeros(3), 0, (400, 0, 0), s)
+    fast = plan(lib, arena, np.zeros(3), 0, (400, 0, 0), replace(s, weight=1.5))
+    assert best.lattice_cost <= fast.lattice_cost <= 1.5 * best.lattice_cost + 1e-9
+    assert fast.expanded < best.expanded / 2, (fast.expanded, best.expanded)
+
+
 @settings(max_examples=12, suppress_health_check=[HealthCheck.too_slow])
 @given(obstacles=circles, goal=goals, s0=st.integers(0, 3))
 def test_the_i_shape_plan_costs_what_an_exhaustive_search_finds(obstacles, goal, s0):
