@@ -156,3 +156,34 @@ def fmt(v: Any) -> str:
     if isinstance(v, list | tuple):
         return ", ".join(fmt(x) for x in v)
     return str(v)
+
+
+# A Python heartbeat thread on a busy 2-core machine was seen to miss by up to ~25 ms of
+# wall time, and by more than 50 ms with a CPU hog on both cores (`make test-stress`: a
+# learn at 40x faulted the link watchdog); give it half a second.
+HEARTBEAT_WALL_WINDOW_S = 0.5
+
+
+def relax_link_watchdog(dev: Any, speed: float) -> None:
+    """Widen the link watchdog only when the emulator runs so fast that its window, in wall
+    time, is shorter than a Python heartbeat can be relied on (the default 500 ms of device
+    time is 50 ms of wall time at 10x). Then it gets 0.5 s of wall time (RAM only, not saved;
+    at most the firmware's 60 s); at real time the firmware's default stands. speed 0
+    (free-running) is taken as 1000x."""
+    import math
+
+    import protocol
+
+    rate = speed if speed > 0 else 1000.0
+    default_ms = float(protocol.config_param("watchdog_ms").default)
+    if default_ms / 1000.0 / rate >= HEARTBEAT_WALL_WINDOW_S:
+        return
+    dev.config.set("watchdog_ms", min(60000, math.ceil(HEARTBEAT_WALL_WINDOW_S * rate * 1000)))
+
+
+def pace_link_watchdog(dev: Any, pose: Any) -> None:
+    """``relax_link_watchdog`` for a pose source that knows the emulator's speed (``--pose
+    sim``: the speed it was started at); nothing for a real robot's."""
+    speed = getattr(pose, "emulator_speed", None)
+    if speed is not None:
+        relax_link_watchdog(dev, float(speed))

@@ -22,7 +22,13 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from host.cli.common import add_set_options, check_output_dir, check_output_file, check_seed
+from host.cli.common import (
+    add_set_options,
+    check_output_dir,
+    check_output_file,
+    check_seed,
+    relax_link_watchdog,
+)
 from host.errors import UsageError
 from host.learning.rundir import RunDir
 
@@ -171,28 +177,6 @@ def _run_demo(preset: str, surface: str, seed: int, speed: float, rounds: int, c
     write_json_atomic(run.path / "report.json", rep)
     return rep, run.path
 
-
-# A Python heartbeat thread on a busy 2-core machine was seen to miss by up to ~25 ms of
-# wall time, and by more than 50 ms with a CPU hog on both cores (`make test-stress`: a
-# learn at 40x faulted the link watchdog); give it half a second.
-HEARTBEAT_WALL_WINDOW_S = 0.5
-
-
-def relax_link_watchdog(dev: Any, speed: float) -> None:
-    """Widen the link watchdog only when the emulator runs so fast that its window, in wall
-    time, is shorter than a Python heartbeat can be relied on (the default 500 ms of device
-    time is 50 ms of wall time at 10x). Then it gets 0.5 s of wall time (RAM only, not saved;
-    at most the firmware's 60 s); at real time the firmware's default stands. speed 0
-    (free-running) is taken as 1000x."""
-    import math
-
-    import protocol
-
-    rate = speed if speed > 0 else 1000.0
-    default_ms = float(protocol.config_param("watchdog_ms").default)
-    if default_ms / 1000.0 / rate >= HEARTBEAT_WALL_WINDOW_S:
-        return
-    dev.config.set("watchdog_ms", min(60000, math.ceil(HEARTBEAT_WALL_WINDOW_S * rate * 1000)))
 
 
 def _learn(dev: Any, pose: Any, run: RunDir, rounds: int, settle_s: float,

@@ -14,7 +14,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from host.cli.common import add_port_options, check_output_dir, check_output_file, open_device
+from host.cli.common import (
+    add_port_options,
+    check_output_dir,
+    check_output_file,
+    open_device,
+    pace_link_watchdog,
+)
 from host.errors import UsageError
 
 EXAMPLE = """Examples:
@@ -277,6 +283,7 @@ def _run(args: argparse.Namespace, rewards: Any, lib: Any, arena: Any, goal: Any
         try:
             with pose:
                 pose.start(dev)
+                pace_link_watchdog(dev, pose)
                 log("start", rewards=str(args.rewards), goal=goal,
                     tolerance=list(st.tolerance), arena=arena.to_json(),
                     pose_source=pose.describe(), settings={

@@ -102,6 +102,13 @@ class SimPose(PoseSource):
         self._robot = {k: _field(entry, k) for k in ("preset", "surface", "seed", "speed")}
         self._client = ObserverClient(_field(entry, "observer", "observer_addr"))
 
+    @property
+    def emulator_speed(self) -> float | None:
+        """The speed the emulator behind this source was started at (x real time, 0 = as
+        fast as it can), when its registry entry says; None for an in-process one."""
+        v = self._robot.get("speed") if self._emu is None else None
+        return float(v) if isinstance(v, int | float) else None
+
     def truth(self) -> dict[str, Any]:
         """The emulator's whole ground truth (contact points, angles ...), as a dict."""
         if self._client is None:

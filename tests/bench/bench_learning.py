@@ -57,7 +57,7 @@ class _Emulated:
 
     def __enter__(self) -> tuple[Any, Any]:
         from hil_sim import Emulator
-        from host.cli.demo_cmds import relax_link_watchdog
+        from host.cli.common import relax_link_watchdog
         from host.device import Device
 
         self.emu = Emulator(preset=self.preset, seed=1, speed=SPEED).__enter__()

@@ -135,7 +135,7 @@ def _emulator_figures(goal=(150.0, 0.0, 0.0)) -> list[Figure]:
     import tempfile
 
     from hil_sim import Emulator
-    from host.cli.demo_cmds import relax_link_watchdog
+    from host.cli.common import relax_link_watchdog
     from host.device import Device
     from host.learning.estimates import DEFAULT_WEIGHTS
     from host.learning.rundir import RunDir

@@ -22,7 +22,7 @@ def fast_emulator(request):
 
     params = {"speed": E2E_SPEED, **(getattr(request, "param", None) or {})}
     with Emulator(**params) as emu:
-        from host.cli.demo_cmds import relax_link_watchdog
+        from host.cli.common import relax_link_watchdog
         from host.device import Device
 
         with Device.open(emu.serial_url) as dev:  # as the demo does at this speed

@@ -70,7 +70,7 @@ class _robot:
         self.speed = speed
 
     def __enter__(self):
-        from host.cli.demo_cmds import relax_link_watchdog
+        from host.cli.common import relax_link_watchdog
         from host.device import Device
 
         self.dev = Device.open(self.emu.serial_url)

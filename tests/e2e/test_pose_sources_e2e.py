@@ -118,3 +118,24 @@ def test_learn_with_manual_measurements(fast_emulator, tmp_path):
     learn = [r for r in recs if r["kind"] == "learn"]
     assert [round(r["dx_mm"], 3) for r in learn] == [round(d.dx_mm, 3) for d in typed[1:]]
     assert all(r["pose0"][:3] == [None, None, None] for r in learn)  # no absolute pose
+
+
+def test_a_gait_against_a_fast_emulator_widens_the_link_watchdog(tmp_path):
+    """`--pose sim` knows the emulator's speed: at 40x the firmware's 500 ms link window is
+    12 ms of wall time, shorter than a Python heartbeat can be relied on, so the CLI widens
+    it to half a second of wall time (RAM only) before it drives the motors, as the demo
+    does; without that the device faults with "link watchdog" while the gait runs."""
+    from hil_sim import Emulator
+    from host.device import Device
+
+    with Emulator(speed=40.0) as emu:  # no relax here: the CLI must do it
+        with Device.open(emu.serial_url) as dev:
+            dev.calibrate()
+            assert dev.config.get("watchdog_ms") == 500
+        p = manduca("gait", "00,11", "--cycles", "2", "--port", emu.serial_url,
+                    "--pose", "sim", "--json")
+        out, err = p.communicate(timeout=120)
+        assert p.returncode == 0, err
+        with Device.open(emu.serial_url) as dev:
+            assert dev.config.get("watchdog_ms") == 20000  # 0.5 s x 40 x 1000 ms
+    assert json.loads(out)["cycles"] == 2
