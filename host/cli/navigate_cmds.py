@@ -288,7 +288,7 @@ def _run(args: argparse.Namespace, rewards: Any, lib: Any, arena: Any, goal: Any
                     tolerance=list(st.tolerance), arena=arena.to_json(),
                     pose_source=pose.describe(), settings={
                         "lattice": list(st.lattice), "replan_sigma": st.k_sigma,
-                        "clearance": st.clearance, "top": args.top,
+                        "clearance": st.clearance, "top": args.top, "weight": st.weight,
                         "adapt": not args.no_adapt})
                 try:
                     out = navigate(dev, pose, lib, arena, goal, st, log, args.max_segments,

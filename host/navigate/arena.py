@@ -243,17 +243,6 @@ class DistanceField:
         nx3 = int(math.ceil((x1 - x0) / self.cell3)) + 2
         self._f3 = np.full(nx3 * self.ny3 * self.nt, np.nan, dtype=np.float32)
 
-    def lower(self, points: np.ndarray) -> np.ndarray:
-        """A lower bound on the centre distance at each point (n, >= 2): the nearest grid
-        point's less the way to it (D is 1-Lipschitz); -inf off the grid."""
-        fx, fy = (points[:, 0] - self.x0) / self.cell, (points[:, 1] - self.y0) / self.cell
-        ix, iy = np.rint(fx), np.rint(fy)
-        q = self.cell * np.hypot(fx - ix, fy - iy)
-        ix, iy = ix.astype(np.int64), iy.astype(np.int64)
-        on = (ix >= 0) & (ix < self.nx) & (iy >= 0) & (iy < self.ny)
-        d = self.d[np.clip(ix, 0, self.nx - 1), np.clip(iy, 0, self.ny - 1)] - q
-        return np.where(on, d, -np.inf)
-
     def classify(self, poses: np.ndarray, margin: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(surely clear, surely not clear) per pose, for ``Arena.clear(poses, margin)``.
         The slack is each pose's own distance to its grid point (at most ``slack``)."""

@@ -23,10 +23,12 @@ the lattice (tests/navigate/test_planner.py checks it against a brute-force sear
 checks h(u) <= c(u, v) + h(v) on random moves).
 
 The footprint check along a move first asks ``Arena.field``'s distance grids, which
-decide most samples with the same answer as ``Arena.clear`` (whole blocks of a move's
-samples at once, ``_Blocks``, where the field puts the block far from everything); only
-the others get the exact test. It goes through the cycles in ranges (``PASSES``) and
-leaves out the samples past a family's first collision, which decide no move.
+decide most samples with the same answer as ``Arena.clear``; only the others get the
+exact test. (Tried and taken back: clearing blocks of 4 cycles at once by a bounding disk,
+and checking the cycles in ranges so that a gait's samples past its first collision are
+left out. Samples classified per node in the 1 m arena fell from 9,780 to 2,150, but
+side by side on two idle cores the search took 175 s against 164 s, and 11.3 s against
+9.8 s with one obstacle: a node's cost is numpy's per-call overhead, not its samples.)
 
 The plan is then made exact. Every move after the first starts from a cell's centre, so
 the composition of the moves from the exact start (what the robot is predicted to do)
@@ -71,7 +73,7 @@ times the lattice's optimum (Likhachev, Gordon and Thrun, "ARA*", NIPS 2003: the
 of one weighted search without re-expansions; tests/navigate/test_planner.py checks it
 against the exhaustive search). Where obstacles force a turn away from the goal and back,
 the optimal search expands every node whose bound is below the optimum, in four
-dimensions; the weighted one follows h further (hil_sim/README.md has the figures).
+dimensions; the weighted one follows h further (README, "Navigating", has the figures).
 The progress report then has no lower bound to give.
 """
 
@@ -272,49 +274,6 @@ class _StateMoves:
     ks: np.ndarray  # (m,)
     fam_of_move: np.ndarray  # (m,)
     next_state: np.ndarray  # (m,)
-    blocks: _Blocks | None = None
-    passes: list[tuple[int, int]] = field(default_factory=list)  # sample slices, by cycle
-
-
-BLOCK_CYCLES = 4  # cycles of one family's samples bounded by one disk (``_Blocks``)
-# the footprint check goes through a state's samples in these ranges of cycles (the last
-# edges past any CYCLES), and after each range leaves out the families that collided:
-# the samples past a family's first collision decide no move
-PASSES = np.array([-1, 4, 8, 16, 32, 1 << 30])
-
-
-@dataclass
-class _Blocks:
-    """The samples of a state's moves in blocks (one family, the switch or BLOCK_CYCLES
-    cycles of it), each bounded by a disk in the move's frame: a pose moves every sample
-    of a block rigidly, so their centres stay within ``radius`` of the disk's centre's
-    world position, and their footprints within radius + R_CIRC. When the arena's
-    distance field puts that point farther than that plus the block's largest margin from
-    every obstacle and wall, every sample of the block is clear, exactly as
-    ``Arena.clear`` would say, and none needs a test of its own."""
-
-    of_sample: np.ndarray  # (n,) block of each sample
-    centre: np.ndarray  # (b, 3) local poses (heading 0)
-    reach: np.ndarray  # (b,) radius + R_CIRC
-    margin: np.ndarray  # (b,) the block's largest margin
-
-    @staticmethod
-    def of(samples: np.ndarray, margins: np.ndarray, tags: np.ndarray,
-           fam: np.ndarray) -> _Blocks:
-        nb = int(tags.max()) // BLOCK_CYCLES + 2
-        raw = fam * nb + (tags + BLOCK_CYCLES - 1) // BLOCK_CYCLES
-        ids, of = np.unique(raw, return_inverse=True)
-        b = len(ids)
-        lo = np.full((b, 2), np.inf)
-        hi = np.full((b, 2), -np.inf)
-        np.minimum.at(lo, of, samples[:, :2])
-        np.maximum.at(hi, of, samples[:, :2])
-        mid = (lo + hi) / 2
-        rad = np.zeros(b)
-        np.maximum.at(rad, of, np.hypot(*(samples[:, :2] - mid[of]).T))
-        top = np.zeros(b)
-        np.maximum.at(top, of, margins)
-        return _Blocks(of, np.column_stack([mid, np.zeros(b)]), rad + R_CIRC, top)
 
 
 class Lattice:
@@ -365,14 +324,6 @@ class Lattice:
                 np.tile(np.asarray(self.st.cycles), len(fams)),
                 np.repeat(np.arange(len(fams)), nk),
                 np.repeat([f.prim.start for f in fams], nk))
-            m = self._moves[s]
-            order = np.argsort(m.tags, kind="stable")  # the samples by cycle (PASSES)
-            m.samples, m.margins = m.samples[order], m.margins[order]
-            m.tags, m.fam_of_sample = m.tags[order], m.fam_of_sample[order]
-            m.blocks = _Blocks.of(m.samples, m.margins, m.tags, m.fam_of_sample)
-            edges = np.searchsorted(m.tags, PASSES, side="right")
-            m.passes = [(int(a), int(b)) for a, b in zip(edges[:-1], edges[1:], strict=True)
-                        if b > a]
         return self._moves[s]
 
     def move(self, s: int, row: int) -> Move:
@@ -447,24 +398,14 @@ class Lattice:
         m = self.moves_of(s)
         first_bad = np.full(len(m.fams), 1 << 30)
         if not self.arena.empty:
-            # blocks of samples far from everything are clear at once (_Blocks); the grid
-            # decides most of the others (exactly as Arena.clear would); the rest, up to
-            # each family's first certain collision, get the exact test
-            b = m.blocks
-            far = self.field.lower(compose(pose, b.centre)) - b.reach > b.margin
-            undecided = []
-            for lo, hi in m.passes:
-                fam, tags = m.fam_of_sample[lo:hi], m.tags[lo:hi]
-                idx = lo + np.flatnonzero(~far[b.of_sample[lo:hi]] & (tags < first_bad[fam]))
-                if not len(idx):
-                    continue
-                ok, bad = self.field.classify(compose(pose, m.samples[idx]), m.margins[idx])
-                np.minimum.at(first_bad, m.fam_of_sample[idx[bad]], m.tags[idx[bad]])
-                undecided.append(idx[~ok & ~bad])
-            todo = np.concatenate(undecided) if undecided else np.zeros(0, dtype=np.int64)
-            todo = todo[m.tags[todo] < first_bad[m.fam_of_sample[todo]]]
+            # the grid decides most samples (exactly as Arena.clear would); the rest, up
+            # to each family's first certain collision, get the exact test
+            world = compose(pose, m.samples)
+            ok, bad = self.field.classify(world, m.margins)
+            np.minimum.at(first_bad, m.fam_of_sample[bad], m.tags[bad])
+            todo = np.flatnonzero(~ok & ~bad & (m.tags < first_bad[m.fam_of_sample]))
             if len(todo):
-                hit = todo[~self.arena.clear(compose(pose, m.samples[todo]), m.margins[todo])]
+                hit = todo[~self.arena.clear(world[todo], m.margins[todo])]
                 np.minimum.at(first_bad, m.fam_of_sample[hit], m.tags[hit])
         rows = np.flatnonzero(m.ks < first_bad[m.fam_of_move])
         ends = compose(pose, m.ends[rows])
