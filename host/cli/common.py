@@ -183,7 +183,10 @@ def relax_link_watchdog(dev: Any, speed: float) -> None:
 
 def pace_link_watchdog(dev: Any, pose: Any) -> None:
     """``relax_link_watchdog`` for a pose source that knows the emulator's speed (``--pose
-    sim``: the speed it was started at); nothing for a real robot's."""
+    sim``: the speed it was started at); nothing for a real robot's. For ``navigate``,
+    whose replans run for seconds to minutes with only the heartbeat thread talking to the
+    device; a gait or a learning run keeps the firmware's window (the learner takes a
+    link-watchdog blip as benign), so a killed host still stops the motors within it."""
     speed = getattr(pose, "emulator_speed", None)
     if speed is not None:
         relax_link_watchdog(dev, float(speed))

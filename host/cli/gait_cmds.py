@@ -15,7 +15,7 @@ from typing import Any
 from rich.console import Console
 from rich.table import Table
 
-from host.cli.common import add_port_options, open_device, pace_link_watchdog
+from host.cli.common import add_port_options, open_device
 from host.errors import DeviceError, UsageError
 from host.learning.gaitrun import GaitRun, execute_gait, predicted_per_cycle
 from host.states import check_circuit, parse_states
@@ -90,7 +90,6 @@ def run_gait(args: argparse.Namespace) -> int:
                              "the cycles of a running gait", "use --pose sim or csv:FILE")
         with pose:
             pose.start(dev)
-            pace_link_watchdog(dev, pose)
             run = execute_gait(dev, pose, states, args.cycles, args.dwell, args.settle)
     if rewards is not None:
         run.predicted = predicted_per_cycle(rewards, states)

@@ -16,7 +16,7 @@ from typing import Any
 
 from rich.console import Console
 
-from host.cli.common import add_port_options, check_output_dir, open_device, pace_link_watchdog
+from host.cli.common import add_port_options, check_output_dir, open_device
 from host.errors import UsageError
 from host.learning.estimates import parse_weights
 from host.learning.progress import RichProgress, matrices_table
@@ -161,7 +161,6 @@ def run_learn(args: argparse.Namespace) -> int:
         pose = make_pose_source(spec, port=args.port, record=args.record)
         with pose:
             pose.start(dev)
-            pace_link_watchdog(dev, pose)
             if meta is None:
                 run = RunDir.create(args.name or time.strftime("learn-%Y%m%d-%H%M%S"),
                                     args.runs_dir)

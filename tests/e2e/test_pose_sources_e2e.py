@@ -120,22 +120,29 @@ def test_learn_with_manual_measurements(fast_emulator, tmp_path):
     assert all(r["pose0"][:3] == [None, None, None] for r in learn)  # no absolute pose
 
 
-def test_a_gait_against_a_fast_emulator_widens_the_link_watchdog(tmp_path):
+
+def test_navigate_against_a_fast_emulator_widens_the_link_watchdog(tmp_path):
     """`--pose sim` knows the emulator's speed: at 40x the firmware's 500 ms link window is
-    12 ms of wall time, shorter than a Python heartbeat can be relied on, so the CLI widens
-    it to half a second of wall time (RAM only) before it drives the motors, as the demo
-    does; without that the device faults with "link watchdog" while the gait runs."""
+    12 ms of wall time, which a replan of seconds can starve the heartbeat of, so navigate
+    widens it to half a second of wall time (RAM only) before it drives the motors, as the
+    demo does (a navigate against `manduca sim --speed 20` printed four link-watchdog
+    faults before)."""
     from hil_sim import Emulator
     from host.device import Device
+    from host.rewards import save
+    from host.synthetic import paper_rewards
 
+    save(paper_rewards("midline-s"), tmp_path / "r.json")
     with Emulator(speed=40.0) as emu:  # no relax here: the CLI must do it
         with Device.open(emu.serial_url) as dev:
             dev.calibrate()
             assert dev.config.get("watchdog_ms") == 500
-        p = manduca("gait", "00,11", "--cycles", "2", "--port", emu.serial_url,
-                    "--pose", "sim", "--json")
+        p = manduca("navigate", "--rewards", str(tmp_path / "r.json"), "--goal", "20,0,0",
+                    "--port", emu.serial_url, "--pose", "sim", "--max-segments", "2",
+                    "--runs-dir", str(tmp_path), "--name", "n")
         out, err = p.communicate(timeout=120)
-        assert p.returncode == 0, err
+        assert p.returncode in (0, 1), err  # arrived or not: the window is the point
         with Device.open(emu.serial_url) as dev:
             assert dev.config.get("watchdog_ms") == 20000  # 0.5 s x 40 x 1000 ms
-    assert json.loads(out)["cycles"] == 2
+    start = json.loads((tmp_path / "n" / "navigate.jsonl").read_text().splitlines()[0])
+    assert start["kind"] == "start" and start["pose_source"]["emulator"]["speed"] == 40.0
