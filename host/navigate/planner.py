@@ -577,9 +577,10 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int,
             # with weight 1, f never decreases (h is consistent): a lower bound
             progress(expanded, f if lat.st.weight == 1.0 else math.nan)
         if expanded > lat.st.max_nodes:
+            more = "give --weight 1.25" if w == 1.0 else "raise --weight"
             raise Unreachable(f"the search stopped after {lat.st.max_nodes:,} lattice nodes "
                               "without reaching the goal", "raise --max-nodes, relax "
-                              "--tolerance, coarsen --lattice, or give --weight 1.25")
+                              f"--tolerance, coarsen --lattice, or {more}")
         pose, s = (start, start_state) if key == root else lat.pose(key)
         rows, costs, keys, cells = lat.expand(pose, s)
         if not len(keys):
