@@ -221,7 +221,10 @@ def print_plan(pl: Any, wall: float | None = None) -> None:
             f"{pl.states_names[m.switch.dst]}, "
         rows.append((n, f"{sw}{','.join(m.primitive.states)} x {m.cycles}", m.primitive.task,
                      ", ".join(f"{v:.1f}" for v in s.predicted)))
-    took = f" (planned in {wall:.2f} s, {pl.expanded:,} nodes)" if wall is not None else ""
+    weighted = f"; weight {pl.weight:g}: at most {pl.weight:g}x the lattice's cheapest" \
+        if pl.weight != 1.0 else ""
+    took = f" (planned in {wall:.2f} s, {pl.expanded:,} nodes{weighted})" \
+        if wall is not None else ""
     print_table(f"plan: {len(pl.segments)} segments, {pl.describe_cost()}{took}",
                 ["#", "moves", "from task", "predicted end (mm, mm, deg)"], rows)
     d, a = error(pl.predicted_final, pl.goal)

@@ -153,6 +153,7 @@ class Plan:
     expanded: int
     states_names: list[str] = field(default_factory=list)
     exact: bool = True  # predicted_final is within tolerance (module docstring)
+    weight: float = 1.0  # the search's (Settings.weight): lattice_cost <= weight * optimum
 
     @property
     def cost(self) -> float:
@@ -180,7 +181,7 @@ class Plan:
                 "segments": [s.to_json(self.states_names) for s in self.segments],
                 "predicted_final": [float(v) for v in self.predicted_final],
                 "cost": self.cost, "cost_unit": self.unit, "lattice_cost": self.lattice_cost,
-                "expanded": self.expanded, "exact": self.exact}
+                "expanded": self.expanded, "exact": self.exact, "weight": self.weight}
 
     def track(self) -> np.ndarray:
         """The predicted pose after every transition, from the start (continuous)."""
@@ -757,7 +758,8 @@ def _plan_of(lat: Lattice, start: np.ndarray, start_state: int, moves: list[_Raw
         p[2] = wrap(p[2])  # headings as a user reads them, in [-180, 180)
         segs.append(Segment(move, p, lat_start))
     return Plan(np.asarray(start, dtype=float), start_state, lat.goal, segs, lattice_cost,
-                lat.lib.unit, expanded, list(lat.lib.states), exact=exact)
+                lat.lib.unit, expanded, list(lat.lib.states), exact=exact,
+                weight=lat.st.weight)
 
 
 def _merged(moves: list[tuple[Move, np.ndarray]]) -> list[tuple[Move, np.ndarray]]:

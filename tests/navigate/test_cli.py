@@ -32,6 +32,7 @@ def test_plan_only_prints_writes_and_plots(capsys, rewards, tmp_path):
     assert d["states"][0] == "00" and d["start"] == [0.0, 0.0, 0.0]
     assert {"gait", "cycles", "predicted"} <= set(d["segments"][0])
     assert d["predicted_final"] == d["segments"][-1]["predicted"]
+    assert d["weight"] == 1.0 and "weight" not in out  # the cheapest plan, said nowhere
     # the states compose, with the file's T, into the predicted final pose
     from host.navigate.poses import compose, wrap
 
@@ -96,6 +97,14 @@ def test_a_file_with_no_productive_gait_is_refused(capsys, tmp_path):
                        "--goal", "100,0,0", "--plan-only")
     assert code == 2
     assert_one_error(err, "no productive gait")
+
+
+def test_a_weighted_plan_says_so(capsys, rewards, tmp_path):
+    code, out, err = run(capsys, "navigate", "--rewards", rewards, "--goal", "200,0,0",
+                         "--plan-only", "--weight", "1.25", "--json", str(tmp_path / "p.json"))
+    assert code == 0, err
+    assert "weight 1.25: at most 1.25x the lattice's cheapest" in out
+    assert json.loads((tmp_path / "p.json").read_text())["weight"] == 1.25
 
 
 def test_unreachable_is_reported_with_its_reason(capsys, rewards):
