@@ -475,7 +475,8 @@ def plan(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
     area = search_area(arena, start, goal)
     lat = Lattice(lib, arena, goal, st, area)
     if lat.reaches(start)[0]:
-        return Plan(start, start_state, goal, [], 0.0, lib.unit, 0, list(lib.states))
+        return Plan(start, start_state, goal, [], 0.0, lib.unit, 0, list(lib.states),
+                    weight=st.weight)
     _check_capable(lib, arena, start, goal, st, area)
     moves, cost, expanded = _astar(lat, start, start_state, progress)
     return _exact(lat, start, start_state, moves, cost, expanded, progress, exact == "first")
@@ -509,7 +510,7 @@ def replay(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
         pose[2] = wrap(pose[2])
         segs.append(Segment(move, pose, seg.lattice_start))
     return Plan(start, start_state, goal, segs, 0.0, lib.unit, 0, list(lib.states),
-                exact=bool(_within(goal, st.tolerance, pose)[0]))
+                exact=bool(_within(goal, st.tolerance, pose)[0]), weight=st.weight)
 
 
 def search_area(arena: Arena, start: np.ndarray, goal: np.ndarray

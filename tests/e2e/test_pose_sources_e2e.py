@@ -141,7 +141,9 @@ def test_navigate_against_a_fast_emulator_widens_the_link_watchdog(tmp_path):
                     "--port", emu.serial_url, "--pose", "sim", "--max-segments", "2",
                     "--runs-dir", str(tmp_path), "--name", "n")
         out, err = p.communicate(timeout=120)
-        assert p.returncode in (0, 1), err  # arrived or not: the window is the point
+        # arrived, or did not within 2 segments (the window is the point); not a crash
+        assert p.returncode == 0 or (p.returncode == 1 and "did not arrive" in err), err
+        assert "Traceback" not in err, err
         with Device.open(emu.serial_url) as dev:
             assert dev.config.get("watchdog_ms") == 20000  # 0.5 s x 40 x 1000 ms
     start = json.loads((tmp_path / "n" / "navigate.jsonl").read_text().splitlines()[0])
