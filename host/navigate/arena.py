@@ -132,8 +132,9 @@ class Arena:
 
     def clear(self, poses: np.ndarray, margin: np.ndarray | float) -> np.ndarray:
         """Per pose: the footprint keeps more than ``margin`` mm from every obstacle and
-        wall (with margin 0: it does not touch one). Each obstacle is checked exactly only
-        for the poses whose circumscribed circle (plus margin) reaches it."""
+        wall (with margin 0: it does not touch one), i.e. ``footprint_distance > margin``.
+        Each obstacle is checked exactly only for the poses whose circumscribed circle
+        (plus margin) reaches it: one that does not is more than ``margin`` away."""
         poses = np.asarray(poses, dtype=float).reshape(-1, 3)
         margin = np.broadcast_to(np.asarray(margin, dtype=float), (len(poses),))
         ok = np.ones(len(poses), dtype=bool)
@@ -141,21 +142,21 @@ class Arena:
             return ok
         reach = R_CIRC + margin
         for (cx, cy, r), one in zip(self.circles, self._circle_arenas, strict=True):
-            near = np.hypot(poses[:, 0] - cx, poses[:, 1] - cy) - r < reach
+            near = np.hypot(poses[:, 0] - cx, poses[:, 1] - cy) - r <= reach
             if near.any():
                 ok[near] &= one.footprint_distance(poses[near]) > margin[near]
         for (c, rad), one in zip(self._discs, self._polygon_arenas, strict=True):
-            near = np.hypot(poses[:, 0] - c[0], poses[:, 1] - c[1]) - rad < reach
+            near = np.hypot(poses[:, 0] - c[0], poses[:, 1] - c[1]) - rad <= reach
             if near.any():
                 idx = np.flatnonzero(near)
-                idx = idx[one.centre_distance(poses[idx, :2]) < reach[idx]]
+                idx = idx[one.centre_distance(poses[idx, :2]) <= reach[idx]]
                 if len(idx):
                     ok[idx] &= one.footprint_distance(poses[idx]) > margin[idx]
         if self.bounds is not None:
             x0, y0, x1, y1 = self.bounds
             wall = np.minimum.reduce([poses[:, 0] - x0, x1 - poses[:, 0], poses[:, 1] - y0,
                                       y1 - poses[:, 1]])
-            near = wall < reach
+            near = wall <= reach
             if near.any():
                 walls = Arena(bounds=self.bounds)
                 ok[near] &= walls.footprint_distance(poses[near]) > margin[near]
