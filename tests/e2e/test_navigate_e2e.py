@@ -7,6 +7,8 @@ host reads the pose after each, and the closed loop would see where the robot wa
 cycles later):
 
 - a goal reachable by translation alone, through the CLI (runs on today's plant);
+- 250 mm straight ahead with ``link_delay`` or a surface change injected after the first
+  segment: replanning still arrives (today's plant);
 - (300 mm, 150 mm, 90°) with and without an obstacle on the straight path: within 10 mm
   and 10°, the footprint never touching the obstacle (truth streamed every 20 ms of
   device time);
@@ -149,7 +151,43 @@ def test_a_translation_goal_from_the_cli(learned, tmp_path):
     assert [r["kind"] for r in recs][0] == "start" and recs[-1]["kind"] == "end"
 
 
-def _navigate(learned: Path, emu, dev, arena, on_record=None):
+STRAIGHT = (250.0, 0.0, 0.0)  # more than one segment of the inching gait (64 cycles at most)
+FAULTS = pytest.mark.parametrize(
+    "fault", [("link_delay", {"ms": 30}), ("surface", {"name": "carpet"})],
+    ids=["link_delay", "surface"])
+
+
+def _arrives_after_a_fault(learned: Path, fault, goal) -> None:
+    """Navigate to ``goal`` with ``fault`` injected after the first segment: the loop
+    replans from the measured pose and arrives (ground truth within tolerance)."""
+    from hil_sim import Emulator
+    from host.navigate import Arena
+
+    kind, params = fault
+    injected = []
+    with _robot(Emulator) as (emu, dev):
+        def inject(k, fields):
+            if k == "segment" and not injected:
+                emu.inject(kind, **params)
+                injected.append(fields["n"])
+
+        out, log = _navigate(learned, emu, dev, Arena(), inject, goal=goal)
+        truth = _truth_pose(emu)
+    assert injected == [0]
+    assert out.arrived and out.segments >= 2, (out.error, truth)  # it planned again
+    d, a = _error(truth, goal)
+    assert d <= TOLERANCE[0] and a <= TOLERANCE[1], truth
+    assert sum(r["kind"] == "plan" for r in log.records) == out.segments
+
+
+@FAULTS
+def test_replanning_after_a_fault_reaches_a_translation_goal(learned, fault):
+    """Runs on today's plant. On the carpet the learned gaits no longer do what the file
+    says; the replans predict them from the cycles run."""
+    _arrives_after_a_fault(learned, fault, STRAIGHT)
+
+
+def _navigate(learned: Path, emu, dev, arena, on_record=None, goal=GOAL):
     from host.navigate import Settings, build_library
     from host.navigate.executor import RunLog, navigate
     from host.pose.sim import SimPose
@@ -167,7 +205,7 @@ def _navigate(learned: Path, emu, dev, arena, on_record=None):
     pose.start(dev)
     # a 10 mm, 10 degree lattice: the goal test is exact, and the replans are quicker
     st = Settings(tolerance=TOLERANCE, lattice=(10.0, 10.0))
-    return navigate(dev, pose, lib, arena, np.array(GOAL), st, record), log
+    return navigate(dev, pose, lib, arena, np.array(goal), st, record), log
 
 
 TURN_NEEDED = 5.0  # deg per cycle: half a heading cell of the 10 degree lattice
@@ -216,27 +254,8 @@ def test_reach_300_150_90(learned, with_obstacle):
 
 
 @WAITS_ON_TURNING
-@pytest.mark.parametrize("fault", [("link_delay", {"ms": 30}), ("surface", {"name": "carpet"})],
-                         ids=["link_delay", "surface"])
+@FAULTS
 def test_replanning_arrives_after_a_fault_mid_run(learned, fault):
     """Waits on the same plant; the fault comes after the first segment."""
-    from hil_sim import Emulator
-    from host.navigate import Arena
-
     _assert_it_turns(learned)
-
-    kind, params = fault
-    injected = []
-    with _robot(Emulator) as (emu, dev):
-        def inject(k, fields):
-            if k == "segment" and not injected:
-                emu.inject(kind, **params)
-                injected.append(fields["n"])
-
-        out, log = _navigate(learned, emu, dev, Arena(), inject)
-        truth = _truth_pose(emu)
-    assert injected == [0]
-    assert out.arrived and out.segments >= 2  # it planned again after the fault
-    d, a = _error(truth, GOAL)
-    assert d <= TOLERANCE[0] and a <= TOLERANCE[1], truth
-    assert sum(r["kind"] == "plan" for r in log.records) == out.segments
+    _arrives_after_a_fault(learned, fault, GOAL)
