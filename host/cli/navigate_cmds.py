@@ -48,9 +48,13 @@ prediction. Each replan predicts a gait's cycle from the cycles of it the robot 
 (the learned cycle counts as 2 of them; --no-adapt: from the learned file alone), and the
 report lists each gait's learned and measured cycle. A long search reports on stderr,
 every 2,000 nodes, how many it expanded and the least lattice cost (the moves' cost plus
-the lattice's snap charges) a plan can still have. Around obstacles that force a turn away
-and back the cheapest plan can take minutes to find: --weight 1.25 finds one at most 1.25
-times as costly, usually in a small fraction of the time (every replan too)."""
+the lattice's snap charges) a plan can still have. A cheapest plan ends on the edge of
+--tolerance, where a robot that scatters by a few mm a move lands outside about half the
+time; on the device every plan also pays --aim times what its predicted miss of the goal's
+centre would take to cover, so it ends near the centre (--plan-only plans the cheapest,
+unless given --aim). Around obstacles that force a turn away and back the cheapest plan
+can take minutes to find: --weight 1.25 finds one at most 1.25 times as costly, usually
+in a small fraction of the time (every replan too)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -91,6 +95,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--weight", type=float, default=1.0,
                    help="A* weight: 1 plans the lattice's cheapest path; W > 1 (e.g. 1.25) "
                    "plans far faster around obstacles, at most W times as costly (1)")
+    p.add_argument("--aim", type=float, default=None, metavar="A",
+                   help="a plan pays A times what covering its predicted miss of the goal's "
+                   "centre would cost, so that it ends near the centre, not on the "
+                   "tolerance's edge where the robot's scatter puts it outside about half the "
+                   "time; 0 plans the cheapest path (3 on the device, 0 with --plan-only)")
     p.add_argument("--max-segments", type=int, default=40,
                    help="on the device: segments (replans) before giving up (40)")
     p.add_argument("--no-adapt", action="store_true",
@@ -131,6 +140,12 @@ def _settings(args: argparse.Namespace) -> Any:
             raise UsageError(f"{flag} {v}: give a number in (0, 1000]" if flag ==
                              "--replan-sigma" else f"{flag} {v}: give 0..1000 mm",
                              f"e.g. {flag} {3 if flag == '--replan-sigma' else 5}")
+    from host.navigate.executor import DEFAULT_AIM
+
+    aim = args.aim if args.aim is not None else 0.0 if args.plan_only else DEFAULT_AIM
+    if not (math.isfinite(aim) and 0.0 <= aim <= 100.0):
+        raise UsageError(f"--aim {args.aim}: give 0..100 (0 = the cheapest plan)",
+                         f"e.g. --aim {DEFAULT_AIM:g}")
     if not (math.isfinite(args.weight) and 1.0 <= args.weight <= 10.0):
         raise UsageError(f"--weight {args.weight}: give 1..10 (1 = the cheapest plan)",
                          "e.g. --weight 1.25")
@@ -140,7 +155,7 @@ def _settings(args: argparse.Namespace) -> Any:
             raise UsageError(f"{flag} {v}: give 1..{hi}", f"leave {flag} out for the default")
     return Settings(tolerance=(tol[0], tol[1]), lattice=(lat[0], lat[1]),
                     k_sigma=args.replan_sigma, clearance=args.clearance,
-                    max_nodes=args.max_nodes, weight=args.weight)
+                    max_nodes=args.max_nodes, weight=args.weight, aim=aim)
 
 
 def run_navigate(args: argparse.Namespace) -> int:
@@ -292,6 +307,7 @@ def _run(args: argparse.Namespace, rewards: Any, lib: Any, arena: Any, goal: Any
                     pose_source=pose.describe(), settings={
                         "lattice": list(st.lattice), "replan_sigma": st.k_sigma,
                         "clearance": st.clearance, "top": args.top, "weight": st.weight,
+                        "aim": st.aim,
                         "adapt": not args.no_adapt})
                 try:
                     out = navigate(dev, pose, lib, arena, goal, st, log, args.max_segments,

@@ -9,10 +9,16 @@ the next round replans at once, else it replans when the segment ends. It stops 
 measured pose is within tolerance of the goal, or after ``max_segments`` rounds.
 
 A replan keeps the rest of the last plan (``planner.replay``: composed again from the
-measured pose, its swept paths clear) unless the new plan is cheaper. Made afresh after
-every segment, plans on a coarse lattice could begin, again and again, with a short move
-that puts the robot where the lattice's cells suit the rest: the robot went back and forth
-by a millimetre for 20 segments (tests/navigate/test_adapt.py).
+measured pose, its swept paths clear) unless the new plan is cheaper, counting each plan's
+aim charge (``Settings.aim``, ``--aim``: what ending off the goal's centre costs it). Made
+afresh after every segment, plans on a coarse lattice could begin, again and again, with a
+short move that puts the robot where the lattice's cells suit the rest: the robot went
+back and forth by a millimetre for 20 segments (tests/navigate/test_adapt.py).
+
+The CLI runs the loop with ``--aim`` DEFAULT_AIM: a cheapest plan ends on the tolerance's
+edge, and a robot that scatters by a few mm a move lands outside about half the time. On
+an emulated one-way turner (README, "Navigating") 12 of 16 runs arrived with it against 7
+of 16 without.
 
 Every segment's cycles are also measured (``host.navigate.adapt.CycleModel``): the next
 plans predict each gait's cycle from the blend of its learned composition and the cycles
@@ -44,6 +50,7 @@ from host.navigate.poses import compose, error, power, relative, wrap
 from host.navigate.primitives import Library, sigma
 
 DEFAULT_MAX_SEGMENTS = 40
+DEFAULT_AIM = 3.0  # --aim on the device: a replan pays to end near the goal's centre
 KEEP_TOL = 1e-6  # the rest of the last plan is kept unless a replan is cheaper than this
 LOG_NAME = "navigate.jsonl"
 
@@ -133,7 +140,8 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
             lib_now = model.library() if model else lib
             pl = plan(lib_now, arena, p, state, goal, st, exact="first")
             kept = replay(lib_now, arena, p, state, goal, rest, st) if rest else None
-            if kept is not None and kept.cost <= pl.cost * (1.0 + KEEP_TOL):
+            if kept is not None and kept.cost + kept.aim_charge <= (pl.cost + pl.aim_charge) * (
+                    1.0 + KEEP_TOL):
                 pl, reason = kept, f"{reason}, the rest of the last plan kept"
             out.plans.append(pl)
             log("plan", n=n, reason=reason, plan=pl.to_json())

@@ -125,6 +125,8 @@ class Settings:
     max_nodes: int = DEFAULT_MAX_NODES
     cycles: tuple[int, ...] = CYCLES
     weight: float = 1.0  # A* orders by g + weight * h: cost <= weight * the lattice's optimum
+    aim: float = 0.0  # a move that reaches the goal pays this many times what covering its
+    #                   end's miss of the goal at the top rates costs (``Lattice.aim_charge``)
 
 
 @dataclass
@@ -154,6 +156,7 @@ class Plan:
     states_names: list[str] = field(default_factory=list)
     exact: bool = True  # predicted_final is within tolerance (module docstring)
     weight: float = 1.0  # the search's (Settings.weight): lattice_cost <= weight * optimum
+    aim_charge: float = 0.0  # Lattice.aim_charge of predicted_final (0 unless Settings.aim)
 
     @property
     def cost(self) -> float:
@@ -181,7 +184,8 @@ class Plan:
                 "segments": [s.to_json(self.states_names) for s in self.segments],
                 "predicted_final": [float(v) for v in self.predicted_final],
                 "cost": self.cost, "cost_unit": self.unit, "lattice_cost": self.lattice_cost,
-                "expanded": self.expanded, "exact": self.exact, "weight": self.weight}
+                "expanded": self.expanded, "exact": self.exact, "weight": self.weight,
+                "aim_charge": self.aim_charge}
 
     def track(self) -> np.ndarray:
         """The predicted pose after every transition, from the start (continuous)."""
@@ -419,7 +423,20 @@ class Lattice:
         if nodes.any():
             cells[nodes] = self.poses(keys[nodes])[0]
             costs[nodes] += self.snap_charge(ends[nodes], cells[nodes])
+        if self.st.aim > 0 and not nodes.all():
+            costs[~nodes] += self.aim_charge(ends[~nodes])
         return rows, costs, keys, cells
+
+    def aim_charge(self, ends: np.ndarray) -> np.ndarray:
+        """What a move that reaches the goal pays for ending off its centre: ``aim`` times
+        the cost of covering the miss (distance and turn) at the fastest rates. A cheapest
+        path ends on the tolerance's edge, where a robot that scatters by a few mm a move
+        lands outside half the time; this lets the replans of the closed loop pay a little
+        time to aim at the centre. It is >= 0 on the moves into the goal only, so h stays
+        consistent (h(goal) = 0)."""
+        d = np.hypot(ends[:, 0] - self.goal[0], ends[:, 1] - self.goal[1])
+        a = np.abs(wrap(ends[:, 2] - self.goal[2]))
+        return self.st.aim * (np.stack([d, a], axis=1) @ self.facets.T).max(axis=1)
 
 
 def _within(goal: np.ndarray, tolerance: tuple[float, float], poses: np.ndarray
@@ -509,8 +526,12 @@ def replay(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
         pose = compose(pose, move.displacement)
         pose[2] = wrap(pose[2])
         segs.append(Segment(move, pose, seg.lattice_start))
-    return Plan(start, start_state, goal, segs, 0.0, lib.unit, 0, list(lib.states),
-                exact=bool(_within(goal, st.tolerance, pose)[0]), weight=st.weight)
+    out = Plan(start, start_state, goal, segs, 0.0, lib.unit, 0, list(lib.states),
+               exact=bool(_within(goal, st.tolerance, pose)[0]), weight=st.weight)
+    if st.aim > 0:
+        lat = Lattice(lib, arena, goal, st, search_area(arena, start, goal))
+        out.aim_charge = float(lat.aim_charge(pose[None, :])[0])
+    return out
 
 
 def search_area(arena: Arena, start: np.ndarray, goal: np.ndarray
@@ -758,9 +779,12 @@ def _plan_of(lat: Lattice, start: np.ndarray, start_state: int, moves: list[_Raw
         p = compose(p, move.displacement)
         p[2] = wrap(p[2])  # headings as a user reads them, in [-180, 180)
         segs.append(Segment(move, p, lat_start))
-    return Plan(np.asarray(start, dtype=float), start_state, lat.goal, segs, lattice_cost,
-                lat.lib.unit, expanded, list(lat.lib.states), exact=exact,
-                weight=lat.st.weight)
+    out = Plan(np.asarray(start, dtype=float), start_state, lat.goal, segs, lattice_cost,
+               lat.lib.unit, expanded, list(lat.lib.states), exact=exact,
+               weight=lat.st.weight)
+    if lat.st.aim > 0:
+        out.aim_charge = float(lat.aim_charge(out.predicted_final[None, :])[0])
+    return out
 
 
 def _merged(moves: list[tuple[Move, np.ndarray]]) -> list[tuple[Move, np.ndarray]]:

@@ -33,6 +33,7 @@ def test_plan_only_prints_writes_and_plots(capsys, rewards, tmp_path):
     assert {"gait", "cycles", "predicted"} <= set(d["segments"][0])
     assert d["predicted_final"] == d["segments"][-1]["predicted"]
     assert d["weight"] == 1.0 and "weight" not in out  # the cheapest plan, said nowhere
+    assert d["aim_charge"] == 0.0  # --plan-only plans the cheapest unless given --aim
     # the states compose, with the file's T, into the predicted final pose
     from host.navigate.poses import compose, wrap
 
@@ -58,6 +59,8 @@ def test_plan_only_prints_writes_and_plots(capsys, rewards, tmp_path):
     (["--max-nodes", "0"], ["--max-nodes"]),
     (["--weight", "0.9"], ["--weight", "1..10"]),
     (["--weight", "inf"], ["--weight"]),
+    (["--aim", "-1"], ["--aim", "0..100"]),
+    (["--aim", "nan"], ["--aim"]),
     (["--start-state", "21"], ["21"]),
     (["--obstacles", "/nonexistent/arena.json"], ["no such file"]),
     (["--goal", "150,75,0", "--obstacles", "ARENA"], ["inside an obstacle"]),

@@ -63,18 +63,21 @@ goals = st.tuples(st.floats(-80, 160), st.floats(-80, 160), st.floats(-180, 180)
 
 
 @settings(max_examples=25, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), obstacles=circles, goal=goals)
-def test_cost_equals_an_exhaustive_search_of_the_lattice(seed, obstacles, goal):
+@given(seed=st.integers(0, 10_000), obstacles=circles, goal=goals,
+       aim=st.sampled_from([0.0, 0.0, 3.0]))
+def test_cost_equals_an_exhaustive_search_of_the_lattice(seed, obstacles, goal, aim):
+    """With ``aim`` the cost minimised includes the moves into the goal's aim charge."""
     lib = build_library(random_rewards(seed=seed, with_durations=seed % 2 == 0), top=1)
     arena = _circles(obstacles)
     start = np.zeros(3)
+    s = replace(SMALL, aim=aim)
     if not arena.clear(start, 0.0)[0] or not arena.clear(np.asarray(goal), 0.0)[0]:
         with pytest.raises(UsageError):
-            plan(lib, arena, start, 0, goal, SMALL)
+            plan(lib, arena, start, 0, goal, s)
         return
-    exhaustive = brute_force(_lattice(lib, arena, start, goal, SMALL), start, 0)
+    exhaustive = brute_force(_lattice(lib, arena, start, goal, s), start, 0)
     try:
-        p = plan(lib, arena, start, 0, goal, SMALL)
+        p = plan(lib, arena, start, 0, goal, s)
     except Unreachable as e:
         if e.lattice_cost is not None:  # the lattice's plan does not hold composed exactly
             assert e.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
@@ -82,7 +85,7 @@ def test_cost_equals_an_exhaustive_search_of_the_lattice(seed, obstacles, goal):
         assert exhaustive == math.inf, f"A* said {e.reason}, the lattice has {exhaustive}"
         return
     assert p.lattice_cost == pytest.approx(exhaustive, rel=1e-9, abs=1e-9)
-    assert_exact(p, arena, SMALL)
+    assert_exact(p, arena, s)
 
 
 @settings(max_examples=25, suppress_health_check=[HealthCheck.too_slow])
@@ -267,14 +270,15 @@ def test_the_straight_translation_is_one_segment_of_the_translation_gait():
 
 
 @settings(max_examples=20, suppress_health_check=[HealthCheck.too_slow])
-@given(seed=st.integers(0, 10_000), obstacles=circles, goal=goals, picks=st.integers(0, 2**32))
-def test_the_heuristic_is_consistent_on_every_move(seed, obstacles, goal, picks):
+@given(seed=st.integers(0, 10_000), obstacles=circles, goal=goals, picks=st.integers(0, 2**32),
+       aim=st.sampled_from([0.0, 3.0]))
+def test_the_heuristic_is_consistent_on_every_move(seed, obstacles, goal, picks, aim):
     """h(u) <= c(u, v) + h(v) on every move from random lattice nodes (and h(u) <= c on
     the moves that reach the goal): what the progress bound's proof claims, and what
     makes A* with a closed set return a cheapest path."""
     lib = build_library(random_rewards(seed=seed, with_durations=seed % 2 == 0), top=1)
     arena = _circles(obstacles)
-    lat = _lattice(lib, arena, np.zeros(3), goal, SMALL)
+    lat = _lattice(lib, arena, np.zeros(3), goal, replace(SMALL, aim=aim))
     rng = np.random.default_rng(picks)
     size = lat.nx * lat.ny * lat.nbins * lat.k
     for key in rng.integers(0, size, 40).tolist():
@@ -316,3 +320,19 @@ def test_a_library_planned_on_two_lattices_keeps_a_bound_per_heading_bin():
     coarse = _lattice(lib, Arena(), np.zeros(3), goal, SMALL)
     finer = _lattice(lib, Arena(), np.zeros(3), goal, replace(SMALL, lattice=(40.0, 30.0)))
     assert (coarse.progress.nbins, finer.progress.nbins) == (8, 12)
+
+
+def test_an_aimed_plan_ends_nearer_the_goals_centre():
+    """A cheapest plan ends on the tolerance's edge; with ``aim`` it pays some time to end
+    nearer the centre, and says what its end's miss costs (``aim_charge``)."""
+    lib = build_library(paper_rewards("i-shape"), top=1)
+    s = Settings(tolerance=(15.0, 15.0), lattice=(10.0, 10.0))
+    goal = np.array([120.0, 0.0, 30.0])  # the cheapest plan ends 13 mm off, the aimed 6
+    cheapest = plan(lib, Arena(), np.zeros(3), 0, goal, s)
+    aimed = plan(lib, Arena(), np.zeros(3), 0, goal, replace(s, aim=3.0))
+    lat = _lattice(lib, Arena(), np.zeros(3), goal, replace(s, aim=1.0))
+    miss = [float(lat.aim_charge(p.predicted_final[None, :])[0]) for p in (cheapest, aimed)]
+    assert miss[1] < 0.5 * miss[0], (cheapest.predicted_final, aimed.predicted_final)
+    assert cheapest.cost <= aimed.cost
+    assert cheapest.aim_charge == 0.0 and aimed.aim_charge == pytest.approx(3.0 * miss[1])
+    assert aimed.to_json()["aim_charge"] == aimed.aim_charge
