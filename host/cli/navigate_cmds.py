@@ -50,11 +50,10 @@ report lists each gait's learned and measured cycle. A long search reports on st
 every 2,000 nodes, how many it expanded and the least lattice cost (the moves' cost plus
 the lattice's snap charges) a plan can still have. A cheapest plan ends on the edge of
 --tolerance, where a robot that scatters by a few mm a move lands outside about half the
-time; on the device every plan also pays --aim times what its predicted miss of the goal's
-centre would take to cover, so it ends near the centre (--plan-only plans the cheapest,
-unless given --aim). Around obstacles that force a turn away and back the cheapest plan
-can take minutes to find: --weight 1.25 finds one at most 1.25 times as costly, usually
-in a small fraction of the time (every replan too)."""
+time; with --aim A every plan also pays A times what its predicted miss of the goal's
+centre would take to cover, so it ends near the centre. Around obstacles that force a
+turn away and back the cheapest plan can take minutes to find: --weight 1.25 finds one at
+most 1.25 times as costly, usually in a small fraction of the time (every replan too)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -95,11 +94,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--weight", type=float, default=1.0,
                    help="A* weight: 1 plans the lattice's cheapest path; W > 1 (e.g. 1.25) "
                    "plans far faster around obstacles, at most W times as costly (1)")
-    p.add_argument("--aim", type=float, default=None, metavar="A",
+    p.add_argument("--aim", type=float, default=0.0, metavar="A",
                    help="a plan pays A times what covering its predicted miss of the goal's "
                    "centre would cost, so that it ends near the centre, not on the "
                    "tolerance's edge where the robot's scatter puts it outside about half the "
-                   "time; 0 plans the cheapest path (3 on the device, 0 with --plan-only)")
+                   "time (0: the cheapest plan; 3 helped a one-way turner arrive, README)")
     p.add_argument("--max-segments", type=int, default=40,
                    help="on the device: segments (replans) before giving up (40)")
     p.add_argument("--no-adapt", action="store_true",
@@ -140,12 +139,10 @@ def _settings(args: argparse.Namespace) -> Any:
             raise UsageError(f"{flag} {v}: give a number in (0, 1000]" if flag ==
                              "--replan-sigma" else f"{flag} {v}: give 0..1000 mm",
                              f"e.g. {flag} {3 if flag == '--replan-sigma' else 5}")
-    from host.navigate.executor import DEFAULT_AIM
-
-    aim = args.aim if args.aim is not None else 0.0 if args.plan_only else DEFAULT_AIM
+    aim = args.aim
     if not (math.isfinite(aim) and 0.0 <= aim <= 100.0):
         raise UsageError(f"--aim {args.aim}: give 0..100 (0 = the cheapest plan)",
-                         f"e.g. --aim {DEFAULT_AIM:g}")
+                         "e.g. --aim 3")
     if not (math.isfinite(args.weight) and 1.0 <= args.weight <= 10.0):
         raise UsageError(f"--weight {args.weight}: give 1..10 (1 = the cheapest plan)",
                          "e.g. --weight 1.25")

@@ -15,10 +15,9 @@ afresh after every segment, plans on a coarse lattice could begin, again and aga
 short move that puts the robot where the lattice's cells suit the rest: the robot went
 back and forth by a millimetre for 20 segments (tests/navigate/test_adapt.py).
 
-The CLI runs the loop with ``--aim`` DEFAULT_AIM: a cheapest plan ends on the tolerance's
-edge, and a robot that scatters by a few mm a move lands outside about half the time. On
-an emulated one-way turner (README, "Navigating") 12 of 16 runs arrived with it against 7
-of 16 without.
+With ``Settings.aim`` (``--aim``) the replans pay to end near the goal's centre: a cheapest
+plan ends on the tolerance's edge, where a robot that scatters by a few mm a move lands
+outside about half the time (README, "Navigating", has what it did on the emulator).
 
 Every segment's cycles are also measured (``host.navigate.adapt.CycleModel``): the next
 plans predict each gait's cycle from the blend of its learned composition and the cycles
@@ -36,7 +35,7 @@ import contextlib
 import json
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -45,12 +44,12 @@ import numpy as np
 from host.errors import DeviceError, ManducaError
 from host.navigate.adapt import CycleModel
 from host.navigate.arena import Arena
-from host.navigate.planner import Plan, Segment, Settings, plan, replay
+from host.navigate.planner import Plan, Segment, Settings, Unreachable, aim_charge, plan, replay
 from host.navigate.poses import compose, error, power, relative, wrap
 from host.navigate.primitives import Library, sigma
 
 DEFAULT_MAX_SEGMENTS = 40
-DEFAULT_AIM = 3.0  # --aim on the device: a replan pays to end near the goal's centre
+AIM_MAX_NODES = 20_000  # an aimed search that needs more gives way to the cheapest plan
 KEEP_TOL = 1e-6  # the rest of the last plan is kept unless a replan is cheaper than this
 LOG_NAME = "navigate.jsonl"
 
@@ -138,7 +137,8 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
             if n == max_segments:
                 break
             lib_now = model.library() if model else lib
-            pl = plan(lib_now, arena, p, state, goal, st, exact="first")
+            pl, why = _replan(lib_now, arena, p, state, goal, st)
+            reason += why
             kept = replay(lib_now, arena, p, state, goal, rest, st) if rest else None
             if kept is not None and kept.cost + kept.aim_charge <= (pl.cost + pl.aim_charge) * (
                     1.0 + KEEP_TOL):
@@ -170,6 +170,26 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
         segments=out.segments, replans_on_deviation=out.replans_on_deviation,
         device_s=out.device_s, moving_s=out.moving_s, gaits=out.gaits)
     return out
+
+
+def _replan(lib: Library, arena: Arena, p: np.ndarray, state: int, goal: np.ndarray,
+            st: Settings) -> tuple[Plan, str]:
+    """The next plan, made exact in its first segment, and a note for the log. An aimed
+    search (``Settings.aim``) explores the band of plans up to the aim charge dearer than
+    the cheapest, which on a fine lattice far from the goal can take 10x the nodes; past
+    AIM_MAX_NODES the replan is the cheapest plan instead, charged its aim as a kept plan
+    is."""
+    if st.aim <= 0:
+        return plan(lib, arena, p, state, goal, st, exact="first"), ""
+    try:
+        return plan(lib, arena, p, state, goal, replace(
+            st, max_nodes=min(st.max_nodes, AIM_MAX_NODES)), exact="first"), ""
+    except Unreachable as e:
+        if not e.bounded or st.max_nodes <= AIM_MAX_NODES:
+            raise
+    pl = plan(lib, arena, p, state, goal, replace(st, aim=0.0), exact="first")
+    pl.aim_charge = aim_charge(lib, arena, p, goal, st, pl.predicted_final)
+    return pl, f", aimed search over {AIM_MAX_NODES:,} nodes: the cheapest plan"
 
 
 def _measure(pose_src: Any) -> np.ndarray:

@@ -110,10 +110,11 @@ class Unreachable(ManducaError):
     """The goal cannot be reached; ``reason`` says why. Exit code 1."""
 
     def __init__(self, reason: str, hint: str | None = None,
-                 lattice_cost: float | None = None):
+                 lattice_cost: float | None = None, bounded: bool = False):
         super().__init__(f"unreachable: {reason}", hint)
         self.reason = reason
         self.lattice_cost = lattice_cost  # set when the lattice has a plan that fails exactly
+        self.bounded = bounded  # the search reached Settings.max_nodes
 
 
 @dataclass(frozen=True)
@@ -528,10 +529,19 @@ def replay(lib: Library, arena: Arena, start: Any, start_state: int, goal: Any,
         segs.append(Segment(move, pose, seg.lattice_start))
     out = Plan(start, start_state, goal, segs, 0.0, lib.unit, 0, list(lib.states),
                exact=bool(_within(goal, st.tolerance, pose)[0]), weight=st.weight)
-    if st.aim > 0:
-        lat = Lattice(lib, arena, goal, st, search_area(arena, start, goal))
-        out.aim_charge = float(lat.aim_charge(pose[None, :])[0])
+    out.aim_charge = aim_charge(lib, arena, start, goal, st, pose)
     return out
+
+
+def aim_charge(lib: Library, arena: Arena, start: Any, goal: Any, st: Settings,
+               pose: Any) -> float:
+    """``Lattice.aim_charge`` of ``pose`` for the problem from ``start`` (0 without
+    ``Settings.aim``)."""
+    if st.aim <= 0:
+        return 0.0
+    start, goal = np.asarray(start, dtype=float), np.asarray(goal, dtype=float)
+    lat = Lattice(lib, arena, goal, st, search_area(arena, start, goal))
+    return float(lat.aim_charge(np.asarray(pose, dtype=float)[None, :])[0])
 
 
 def search_area(arena: Arena, start: np.ndarray, goal: np.ndarray
@@ -603,7 +613,7 @@ def _astar(lat: Lattice, start: np.ndarray, start_state: int,
             more = "give --weight 1.25" if w == 1.0 else "raise --weight"
             raise Unreachable(f"the search stopped after {lat.st.max_nodes:,} lattice nodes "
                               "without reaching the goal", "raise --max-nodes, relax "
-                              f"--tolerance, coarsen --lattice, or {more}")
+                              f"--tolerance, coarsen --lattice, or {more}", bounded=True)
         pose, s = (start, start_state) if key == root else lat.pose(key)
         rows, costs, keys, cells = lat.expand(pose, s)
         if not len(keys):

@@ -140,7 +140,7 @@ def _emulator_figures(goal=(150.0, 0.0, 0.0)) -> list[Figure]:
     from host.learning.estimates import DEFAULT_WEIGHTS
     from host.learning.rundir import RunDir
     from host.learning.session import make_learner, new_meta
-    from host.navigate.executor import DEFAULT_AIM, RunLog, navigate
+    from host.navigate.executor import RunLog, navigate
     from host.pose.sim import SimPose
     from host.rewards import load
 
@@ -162,8 +162,7 @@ def _emulator_figures(goal=(150.0, 0.0, 0.0)) -> list[Figure]:
         start = np.array([t["x_mm"], t["y_mm"], t["theta_deg"]])
         target = compose(start, np.array(goal))
         t0 = time.perf_counter()
-        out = navigate(dev, pose, lib, Arena(), target, Settings(aim=DEFAULT_AIM),
-                       RunLog(None))  # as the CLI runs it on a device
+        out = navigate(dev, pose, lib, Arena(), target, Settings(), RunLog(None))
         wall = time.perf_counter() - t0
         t = emu.truth()
     d, a = error(np.array([t["x_mm"], t["y_mm"], t["theta_deg"]]), target)

@@ -149,8 +149,7 @@ def test_a_translation_goal_from_the_cli(learned, tmp_path):
     recs = [json.loads(ln) for ln in (tmp_path / "go" / "navigate.jsonl").read_text()
             .splitlines()]
     assert [r["kind"] for r in recs][0] == "start" and recs[-1]["kind"] == "end"
-    assert recs[0]["settings"]["aim"] == 3.0  # the device's default --aim
-    assert all(r["plan"]["aim_charge"] > 0 for r in recs if r["kind"] == "plan")
+    assert recs[0]["settings"]["aim"] == 0.0  # --aim's default: the cheapest plans
 
 
 STRAIGHT = (250.0, 0.0, 0.0)  # more than one segment of the inching gait (64 cycles at most)
@@ -191,7 +190,7 @@ def test_replanning_after_a_fault_reaches_a_translation_goal(learned, fault):
 
 def _navigate(learned: Path, emu, dev, arena, on_record=None, goal=GOAL):
     from host.navigate import Settings, build_library
-    from host.navigate.executor import DEFAULT_AIM, RunLog, navigate
+    from host.navigate.executor import RunLog, navigate
     from host.pose.sim import SimPose
     from host.rewards import load
 
@@ -205,9 +204,8 @@ def _navigate(learned: Path, emu, dev, arena, on_record=None, goal=GOAL):
 
     pose = SimPose(emulator=emu)
     pose.start(dev)
-    # a 10 mm, 10 degree lattice: the goal test is exact, and the replans are quicker; the
-    # CLI's --aim on the device
-    st = Settings(tolerance=TOLERANCE, lattice=(10.0, 10.0), aim=DEFAULT_AIM)
+    # a 10 mm, 10 degree lattice: the goal test is exact, and the replans are quicker
+    st = Settings(tolerance=TOLERANCE, lattice=(10.0, 10.0))
     return navigate(dev, pose, lib, arena, np.array(goal), st, record), log
 
 

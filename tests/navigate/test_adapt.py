@@ -288,3 +288,28 @@ def test_a_run_that_overshoots_a_one_way_robots_heading_says_so():
     with pytest.raises(ManducaError) as e:
         check_reached(out)
     assert e.value.hint == "raise --max-segments, or relax --tolerance"
+
+
+def test_an_aimed_replan_that_needs_too_many_nodes_gives_way_to_the_cheapest(monkeypatch):
+    """An aimed search past AIM_MAX_NODES is replaced by the cheapest plan, charged its
+    aim as a kept plan is, and the run log says so; the robot still arrives."""
+    from dataclasses import replace
+
+    import host.navigate.executor as ex
+    from tests.learning.fakes import FakeDevice, FakePose
+
+    def run():
+        dev = FakeDevice()
+        dev.set_state("00")
+        log = ex.RunLog(None)
+        out = ex.navigate(dev, FakePose(dev), _lib(), Arena(), np.array([120.0, 0.0, 30.0]),
+                          replace(FAST, aim=3.0), log, max_segments=10)
+        return out, [r for r in log.records if r["kind"] == "plan"]
+
+    out, plans = run()
+    assert out.arrived and not any("cheapest" in p["reason"] for p in plans)
+    monkeypatch.setattr(ex, "AIM_MAX_NODES", 1)
+    out, plans = run()
+    assert out.arrived
+    assert any("aimed search over 1 nodes: the cheapest plan" in p["reason"] for p in plans)
+    assert all(p["plan"]["aim_charge"] > 0 for p in plans)

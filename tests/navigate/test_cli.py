@@ -33,7 +33,7 @@ def test_plan_only_prints_writes_and_plots(capsys, rewards, tmp_path):
     assert {"gait", "cycles", "predicted"} <= set(d["segments"][0])
     assert d["predicted_final"] == d["segments"][-1]["predicted"]
     assert d["weight"] == 1.0 and "weight" not in out  # the cheapest plan, said nowhere
-    assert d["aim_charge"] == 0.0  # --plan-only plans the cheapest unless given --aim
+    assert d["aim_charge"] == 0.0  # the cheapest plan unless given --aim
     # the states compose, with the file's T, into the predicted final pose
     from host.navigate.poses import compose, wrap
 
