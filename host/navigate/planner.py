@@ -75,6 +75,13 @@ against the exhaustive search). Where obstacles force a turn away from the goal 
 the optimal search expands every node whose bound is below the optimum, in four
 dimensions; the weighted one follows h further (README, "Navigating", has the figures).
 The progress report then has no lower bound to give.
+
+With ``Settings.aim`` (``--aim``) a move into the goal also pays ``Lattice.aim_charge``:
+aim times what covering its end's miss of the goal's centre costs at the fastest rates.
+The charge is on the edges into the goal only and >= 0, so h stays consistent and A*
+returns the plan cheapest in time plus charge (tests/navigate/test_planner.py checks it
+against the exhaustive search too); the search then also expands the plans up to the
+charge dearer than the cheapest, which the executor bounds (``executor._replan``).
 """
 
 from __future__ import annotations
@@ -432,7 +439,7 @@ class Lattice:
         """What a move that reaches the goal pays for ending off its centre: ``aim`` times
         the cost of covering the miss (distance and turn) at the fastest rates. A cheapest
         path ends on the tolerance's edge, where a robot that scatters by a few mm a move
-        lands outside half the time; this lets the replans of the closed loop pay a little
+        lands outside about half the time; this lets the replans of the closed loop pay a little
         time to aim at the centre. It is >= 0 on the moves into the goal only, so h stays
         consistent (h(goal) = 0)."""
         d = np.hypot(ends[:, 0] - self.goal[0], ends[:, 1] - self.goal[1])
