@@ -28,7 +28,10 @@ exact test. (Tried and taken back: clearing blocks of 4 cycles at once by a boun
 and checking the cycles in ranges so that a gait's samples past its first collision are
 left out. Samples classified per node in the 1 m arena fell from 9,780 to 2,150, but
 side by side on two idle cores the search took 175 s against 164 s, and 11.3 s against
-9.8 s with one obstacle: a node's cost is numpy's per-call overhead, not its samples.)
+9.8 s with one obstacle: a node's cost is numpy's per-call overhead, not its samples.
+Nor did testing the samples the centre's disks leave open against three disks that cover
+the footprint's thirds before the (x, y, heading) grid: it decided 81 % of them, and
+20,000 arena nodes took 65.7 s against 50.3 s side by side.)
 
 The plan is then made exact. Every move after the first starts from a cell's centre, so
 the composition of the moves from the exact start (what the robot is predicted to do)
