@@ -178,7 +178,6 @@ def _run_demo(preset: str, surface: str, seed: int, speed: float, rounds: int, c
     return rep, run.path
 
 
-
 def _learn(dev: Any, pose: Any, run: RunDir, rounds: int, settle_s: float,
            robot: dict[str, Any], progress: bool, console: Console) -> tuple[Any, dict]:
     from host.learning.estimates import DEFAULT_WEIGHTS

@@ -139,8 +139,7 @@ def _settings(args: argparse.Namespace) -> Any:
             raise UsageError(f"{flag} {v}: give a number in (0, 1000]" if flag ==
                              "--replan-sigma" else f"{flag} {v}: give 0..1000 mm",
                              f"e.g. {flag} {3 if flag == '--replan-sigma' else 5}")
-    aim = args.aim
-    if not (math.isfinite(aim) and 0.0 <= aim <= 100.0):
+    if not (math.isfinite(args.aim) and 0.0 <= args.aim <= 100.0):
         raise UsageError(f"--aim {args.aim}: give 0..100 (0 = the cheapest plan)",
                          "e.g. --aim 3")
     if not (math.isfinite(args.weight) and 1.0 <= args.weight <= 10.0):
@@ -152,7 +151,7 @@ def _settings(args: argparse.Namespace) -> Any:
             raise UsageError(f"{flag} {v}: give 1..{hi}", f"leave {flag} out for the default")
     return Settings(tolerance=(tol[0], tol[1]), lattice=(lat[0], lat[1]),
                     k_sigma=args.replan_sigma, clearance=args.clearance,
-                    max_nodes=args.max_nodes, weight=args.weight, aim=aim)
+                    max_nodes=args.max_nodes, weight=args.weight, aim=args.aim)
 
 
 def run_navigate(args: argparse.Namespace) -> int:

@@ -140,8 +140,7 @@ def navigate(dev: Any, pose_src: Any, lib: Library, arena: Arena, goal: np.ndarr
             pl, why = _replan(lib_now, arena, p, state, goal, st)
             reason += why
             kept = replay(lib_now, arena, p, state, goal, rest, st) if rest else None
-            if kept is not None and kept.cost + kept.aim_charge <= (pl.cost + pl.aim_charge) * (
-                    1.0 + KEEP_TOL):
+            if kept is not None and kept.aimed_cost <= pl.aimed_cost * (1.0 + KEEP_TOL):
                 pl, reason = kept, f"{reason}, the rest of the last plan kept"
             out.plans.append(pl)
             log("plan", n=n, reason=reason, plan=pl.to_json())

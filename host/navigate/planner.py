@@ -175,6 +175,11 @@ class Plan:
         return float(sum(s.move.cost for s in self.segments))
 
     @property
+    def aimed_cost(self) -> float:
+        """``cost`` plus ``aim_charge``: what a replan compares plans by."""
+        return self.cost + self.aim_charge
+
+    @property
     def predicted_final(self) -> np.ndarray:
         return self.segments[-1].predicted if self.segments else self.start
 

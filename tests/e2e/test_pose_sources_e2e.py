@@ -120,7 +120,6 @@ def test_learn_with_manual_measurements(fast_emulator, tmp_path):
     assert all(r["pose0"][:3] == [None, None, None] for r in learn)  # no absolute pose
 
 
-
 def test_navigate_against_a_fast_emulator_widens_the_link_watchdog(tmp_path):
     """`--pose sim` knows the emulator's speed: at 40x the firmware's 500 ms link window is
     12 ms of wall time, which a replan of seconds can starve the heartbeat of, so navigate

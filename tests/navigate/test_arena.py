@@ -41,7 +41,8 @@ def _brute(pose: np.ndarray, obstacle: dict) -> float:
         poly = np.stack([c["x"] + c["r"] * np.cos(t), c["y"] + c["r"] * np.sin(t)], axis=1)
     else:
         poly = np.asarray(obstacle["polygon"], dtype=float)
-    a, b = _outline(fp), _outline(poly) if "polygon" in obstacle else poly
+    a = _outline(fp)
+    b = _outline(poly) if "polygon" in obstacle else poly  # a circle is sampled already
     if MplPath(fp).contains_points(b).any() or MplPath(poly).contains_points(a).any():
         return 0.0
     return float(np.hypot(a[:, None, 0] - b[None, :, 0], a[:, None, 1] - b[None, :, 1]).min())
